@@ -1,0 +1,166 @@
+"""Shared OpenGL plumbing for the GL backends: headless EGL context, device string, scene
+upload (occluders, environment cubemap), the opaque pass, camera uniforms, timing."""
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import math
+import os
+import time
+
+import numpy as np
+
+from scenes import Scene
+from scenes import environment as envmod
+import shaders
+
+GL_MAX_TESS_GEN_LEVEL = 0x8E7E
+
+
+def create_context(device_index: int | None = None):
+    import moderngl
+    kw = {"backend": "egl", "require": 450}
+    if device_index is not None and device_index >= 0:
+        kw["device_index"] = int(device_index)
+    return moderngl.create_standalone_context(**kw)
+
+
+def get_integer(pname: int) -> int:
+    """glGetIntegerv for limits moderngl does not expose (context must be current)."""
+    gl = ctypes.CDLL(ctypes.util.find_library("GL") or "libGL.so.1")
+    v = ctypes.c_int(-1)
+    gl.glGetIntegerv(pname, ctypes.byref(v))
+    return v.value
+
+
+def device_string(ctx) -> str:
+    i = ctx.info
+    return f"{i['GL_VENDOR']} | {i['GL_RENDERER']} | {i['GL_VERSION']}"
+
+
+def program(ctx, defines=None, **stages):
+    """Compile a program from shader files: program(ctx, vertex_shader='x.vert', ...)."""
+    return ctx.program(**{k: shaders.source(v, defines) for k, v in stages.items()})
+
+
+def set_uniforms(prog, values: dict):
+    for k, v in values.items():
+        if k in prog:
+            u = prog[k]
+            if isinstance(v, np.ndarray) and v.shape == (4, 4):
+                u.write(v.T.astype("f4").tobytes())      # GL is column-major
+            else:
+                u.value = v
+
+
+def camera_uniforms(scene: Scene) -> dict:
+    cam = scene.camera
+    r, u, b = cam.basis()
+    return {"u_view": cam.view_matrix(), "u_proj": cam.projection_matrix(),
+            "u_eye": tuple(cam.position), "u_cam_back": tuple(b), "u_cam_right": tuple(r),
+            "u_cam_up": tuple(u),
+            "u_inv_view_proj": np.linalg.inv(cam.projection_matrix() @ cam.view_matrix())}
+
+
+def px_scale(scene: Scene) -> float:
+    """Pixels per unit tangent in the output image, 0.5 * max(sx*w, sy*h)."""
+    cam = scene.camera
+    p = cam.projection_matrix()
+    w, h = cam.resolution
+    return 0.5 * max(p[0, 0] * w, p[1, 1] * h)
+
+
+def frustum_uniform(scene: Scene):
+    cam = scene.camera
+    ty = math.tan(math.radians(cam.fov_y_deg) / 2)
+    return (ty * cam.aspect, ty, cam.near, cam.far)
+
+
+class Timer:
+    """Host-clock stage timer; finishes GL work before every read (timer queries are not
+    trusted on llvmpipe)."""
+
+    def __init__(self, ctx):
+        self.ctx, self.stages = ctx, {}
+        ctx.finish()
+        self.t = time.perf_counter()
+
+    def lap(self, name):
+        self.ctx.finish()
+        t = time.perf_counter()
+        self.stages[name] = self.stages.get(name, 0.0) + (t - self.t) * 1e3
+        self.t = t
+
+
+class OpaqueScene:
+    """Occluders (unlit, textured) and the environment, drawn into colour + depth textures:
+    the background droplets occlude and culling tests against."""
+
+    def __init__(self, ctx, scene: Scene, size):
+        import moderngl
+        self.ctx, self.size = ctx, size
+        env = scene.environment
+        self.has_env = env.type != "none" and env.intensity > 0
+        self.env_tex = None
+        if self.has_env:
+            n = envmod.CUBE_SIZE
+            cube = envmod.bake_cubemap(env, n)
+            self.env_tex = ctx.texture_cube((n, n), 3, dtype="f4",
+                                            data=np.ascontiguousarray(cube).tobytes())
+            self.env_tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
+        defs = {"HAS_ENV": self.has_env}
+        self.sky = program(ctx, defs, vertex_shader="fullscreen.vert", fragment_shader="sky.frag")
+        self.sky_vao = ctx.vertex_array(self.sky, [])
+        self.occ_prog = program(ctx, None, vertex_shader="occluder.vert",
+                                fragment_shader="occluder.frag")
+        self.meshes = []
+        for occ in scene.occluders:
+            p, uv, f = occ.mesh()
+            vbo = ctx.buffer(np.concatenate([p, uv], axis=1).astype("f4").tobytes())
+            ibo = ctx.buffer(f.astype("i4").tobytes())
+            vao = ctx.vertex_array(self.occ_prog, [(vbo, "3f 2f", "in_pos", "in_uv")],
+                                   index_buffer=ibo, index_element_size=4)
+            img = occ.texture.bake(256)
+            tex = ctx.texture((256, 256), 3, dtype="f4", data=img.tobytes())
+            tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+            tex.repeat_x = tex.repeat_y = False
+            self.meshes.append((vao, tex, vbo, ibo))
+        self.color = ctx.texture(size, 4, dtype="f4")
+        self.depth = ctx.depth_texture(size)
+        self.depth.compare_func = ""
+        self.fbo = ctx.framebuffer([self.color], self.depth)
+        cu = camera_uniforms(scene)
+        set_uniforms(self.sky, cu)
+        set_uniforms(self.occ_prog, cu)
+
+    def draw(self):
+        import moderngl
+        ctx = self.ctx
+        self.fbo.use()
+        ctx.viewport = (0, 0, *self.size)
+        self.fbo.clear(0, 0, 0, 1, depth=1.0)
+        ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE | moderngl.BLEND)
+        if self.env_tex is not None:
+            self.env_tex.use(0)
+            self.sky["u_env"].value = 0
+        self.sky_vao.render(moderngl.TRIANGLES, vertices=3)
+        ctx.enable(moderngl.DEPTH_TEST)
+        ctx.depth_func = "<"
+        for vao, tex, _, _ in self.meshes:
+            tex.use(0)
+            self.occ_prog["u_tex"].value = 0
+            vao.render(moderngl.TRIANGLES)
+        ctx.disable(moderngl.DEPTH_TEST)
+
+
+def read_rgb(fbo, size) -> np.ndarray:
+    """RGBA32F framebuffer -> (H, W, 3) float32, row 0 at the top."""
+    w, h = size
+    a = np.frombuffer(fbo.read(components=4, dtype="f4"), np.float32).reshape(h, w, 4)
+    return np.ascontiguousarray(a[::-1, :, :3])
+
+
+def egl_device_env():
+    """EGL device index from DROPBENCH_EGL_DEVICE, else None (the driver's default)."""
+    v = os.environ.get("DROPBENCH_EGL_DEVICE")
+    return int(v) if v not in (None, "") else None

@@ -1,0 +1,172 @@
+"""gl-tess: the paper's OpenGL tessellation pipeline. One patch vertex per droplet; the
+control shader picks the level of detail, the evaluation shader makes the front cap, the
+fragment shader shades it (shaders/droplet_shading.glsl); Everitt depth peeling composites
+the layers front to back with RGB transmittance."""
+from __future__ import annotations
+
+import numpy as np
+
+from scenes import Scene
+from .base import Backend, Frame, Option
+from . import gl
+
+
+class GLTessBackend(Backend):
+    name = "gl-tess"
+    options = {
+        "lod_px": Option(0.5, "allowed silhouette error in output pixels (paper: delta p)",
+                         float, lo=0.01, hi=1000),
+        "fixed_level": Option(0, "tess level for every droplet; 0 = level of detail", int,
+                              lo=0, hi=64),
+        "orientation": Option("eye", "front cap faces the eye (exact silhouette) or the "
+                              "camera's view z (the paper)", str, choices=("eye", "paper")),
+        "peel_layers": Option(4, "depth-peeling layers K (stops early when a layer is empty)",
+                              int, lo=1, hi=64),
+        "composite": Option("transmit", "droplet over what lies behind: 'transmit' (Fresnel "
+                            "transmission x absorption) or 'opaque' (refracted cubemap)", str,
+                            choices=("transmit", "opaque")),
+        "refracted_paths": Option("all", "light the point with every real refracted sun path "
+                                  "or only the first (the paper)", str,
+                                  choices=("all", "first")),
+        "culling": Option("none", "culling mode", str, choices=("none",)),
+        "device": Option(-1, "EGL device index; -1 = the driver's default", int, lo=-1, hi=64),
+    }
+
+    @classmethod
+    def available(cls):
+        try:
+            ctx = gl.create_context(gl.egl_device_env())
+        except Exception as e:  # noqa: BLE001 - any driver failure means "not here"
+            return False, f"no OpenGL 4.5 EGL context: {e}"
+        try:
+            return True, gl.device_string(ctx)
+        finally:
+            ctx.release()
+
+    # -- set-up ---------------------------------------------------------------------------
+    def prepare(self, scene: Scene, settings: dict) -> None:
+        self.scene, self.s = scene, settings
+        dev = settings["device"] if settings["device"] >= 0 else gl.egl_device_env()
+        self.ctx = ctx = gl.create_context(dev)
+        self.device = gl.device_string(ctx)
+        self.max_level = gl.get_integer(gl.GL_MAX_TESS_GEN_LEVEL)
+        ss = settings["supersample"]
+        w, h = scene.camera.resolution
+        self.out_size, self.size = (w, h), (w * ss, h * ss)
+        self.opaque = gl.OpaqueScene(ctx, scene, self.size)
+
+        m, sun = scene.material, scene.sun
+        defs = {"HAS_ENV": self.opaque.has_env, "HAS_SUN": max(sun.irradiance) > 0,
+                "HAS_DIFFUSE": m.diffuse_weight > 0, "HAS_ABSORPTION": max(m.absorption) > 0,
+                "COMPOSITE_OPAQUE": settings["composite"] == "opaque",
+                "PATHS_FIRST": settings["refracted_paths"] == "first",
+                "ORIENT_PAPER": settings["orientation"] == "paper"}
+        self.defines = defs
+        stages = dict(vertex_shader="droplet_tess.vert", tess_control_shader="droplet_tess.tesc",
+                      tess_evaluation_shader="droplet_tess.tese",
+                      fragment_shader="droplet_tess.frag")
+        self.progs = [gl.program(ctx, {**defs, "PEEL": False}, **stages),
+                      gl.program(ctx, {**defs, "PEEL": True}, **stages)]
+        uni = {**gl.camera_uniforms(scene), "u_px_scale": gl.px_scale(scene),
+               "u_lod_px": settings["lod_px"], "u_fixed_level": settings["fixed_level"],
+               "u_frustum": gl.frustum_uniform(scene), "u_ior": m.ior, "u_rough": m.roughness,
+               "u_sun_dir": tuple(np.asarray(sun.direction) / np.linalg.norm(sun.direction)),
+               "u_sun_E": sun.irradiance, "u_diffuse": m.diffuse_weight,
+               "u_chi": m.absorption, "u_env": 0, "u_opaque_depth": 1, "u_prev_depth": 2}
+        d = scene.droplets
+        data = np.concatenate([d.centers, d.radii[:, None]], axis=1).astype("f4")
+        self.vbo = ctx.buffer(data.tobytes())
+        self.vaos = []
+        for p in self.progs:
+            gl.set_uniforms(p, uni)
+            self.vaos.append(ctx.vertex_array(p, [(self.vbo, "4f", "in_droplet")]))
+
+        def layer():
+            c = ctx.texture(self.size, 4, dtype="f4")
+            t = ctx.texture(self.size, 4, dtype="f4")
+            z = ctx.depth_texture(self.size)
+            z.compare_func = ""
+            return ctx.framebuffer([c, t], z), c, t, z
+
+        self.layers = [layer(), layer()]
+        self.accs = []
+        for _ in range(2):
+            c = ctx.texture(self.size, 4, dtype="f4")
+            t = ctx.texture(self.size, 4, dtype="f4")
+            self.accs.append((ctx.framebuffer([c, t]), c, t))
+        self.compose = gl.program(ctx, None, vertex_shader="fullscreen.vert",
+                                  fragment_shader="compose.frag")
+        self.compose_vao = ctx.vertex_array(self.compose, [])
+        self.resolve = gl.program(ctx, None, vertex_shader="fullscreen.vert",
+                                  fragment_shader="resolve.frag")
+        self.resolve_vao = ctx.vertex_array(self.resolve, [])
+        self.out_tex = ctx.texture(self.out_size, 4, dtype="f4")
+        self.out_fbo = ctx.framebuffer([self.out_tex])
+        ctx.patch_vertices = 1
+
+    # -- one frame ------------------------------------------------------------------------
+    def render(self) -> Frame:
+        import moderngl
+        ctx, s = self.ctx, self.s
+        n = self.scene.count
+        timer = gl.Timer(ctx)
+        self.opaque.draw()
+        timer.lap("opaque")
+        prims, samples, used = [], [], 0
+        acc = 0
+        for k in range(s["peel_layers"]):
+            fbo, col, tra, depth = self.layers[k % 2]
+            fbo.use()
+            ctx.viewport = (0, 0, *self.size)
+            fbo.clear(0, 0, 0, 0, depth=1.0)
+            ctx.enable(moderngl.DEPTH_TEST)
+            ctx.depth_func = "<"
+            if self.opaque.env_tex is not None:
+                self.opaque.env_tex.use(0)
+            self.opaque.depth.use(1)
+            if k > 0:
+                self.layers[(k - 1) % 2][3].use(2)
+            q = ctx.query(samples=True, primitives=True)
+            with q:
+                if n:
+                    self.vaos[min(k, 1)].render(moderngl.PATCHES, vertices=n)
+            ctx.disable(moderngl.DEPTH_TEST)
+            prims.append(int(q.primitives))
+            samples.append(int(q.samples))
+            timer.lap(f"peel_{k}")
+            if samples[-1] == 0 and k > 0:
+                break
+            used = k + 1
+            # compose this layer under the accumulated ones
+            dst, src = self.accs[(acc + 1) % 2], self.accs[acc % 2]
+            dst[0].use()
+            src[1].use(3), src[2].use(4), col.use(5), tra.use(6)
+            gl.set_uniforms(self.compose, {"u_acc_color": 3, "u_acc_transmit": 4,
+                                           "u_layer_color": 5, "u_layer_transmit": 6,
+                                           "u_first": int(k == 0)})
+            self.compose_vao.render(moderngl.TRIANGLES, vertices=3)
+            acc += 1
+            timer.lap("composite")
+            if samples[-1] == 0:
+                break
+        final = self.accs[acc % 2]
+        self.out_fbo.use()
+        ctx.viewport = (0, 0, *self.out_size)
+        final[1].use(3), final[2].use(4), self.opaque.color.use(5)
+        gl.set_uniforms(self.resolve, {"u_acc_color": 3, "u_acc_transmit": 4,
+                                       "u_opaque_color": 5, "u_ss": s["supersample"]})
+        self.resolve_vao.render(moderngl.TRIANGLES, vertices=3)
+        img = gl.read_rgb(self.out_fbo, self.out_size)
+        timer.lap("resolve")
+        counts = {"droplets": n, "primitives": int(sum(prims)),
+                  "primitives_layer0": prims[0] if prims else 0, "layers_used": used,
+                  "samples_per_layer": samples, "primitives_per_layer": prims,
+                  "max_tess_level": self.max_level}
+        return Frame(img, timer.stages, counts, self.device,
+                     extra={"defines": sorted(k for k, v in self.defines.items() if v)})
+
+    def close(self) -> None:
+        ctx = getattr(self, "ctx", None)
+        if ctx is not None:
+            ctx.release()
+            self.ctx = None

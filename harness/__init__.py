@@ -1,0 +1,2 @@
+"""The dropbench driver: CLI, runs, metrics, timing, reports."""
+__version__ = "0.1.0"

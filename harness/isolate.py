@@ -1,0 +1,33 @@
+"""Run a render job in a worker subprocess with a time limit."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+
+def run_isolated(job: dict, timeout_s: float = 1800) -> dict:
+    """Returns run.json's content, or {'status': 'failed', 'reason': ...}."""
+    job = {**job, "out": str(Path(job["out"]).resolve())}
+    if os.path.exists(job["scene"]):
+        job["scene"] = str(Path(job["scene"]).resolve())
+    env = dict(os.environ)
+    env.setdefault("PYTHONUNBUFFERED", "1")
+    try:
+        p = subprocess.run([sys.executable, "-m", "harness.worker"], input=json.dumps(job),
+                           capture_output=True, text=True, timeout=timeout_s, env=env)
+    except subprocess.TimeoutExpired:
+        return {"status": "failed", "backend": job["backend"],
+                "reason": f"timed out after {timeout_s:g} s"}
+    if p.returncode != 0:
+        tail = [ln for ln in p.stderr.strip().splitlines() if ln.strip()][-3:]
+        if p.returncode < 0:
+            why = f"killed by signal {signal.Signals(-p.returncode).name}"
+        else:
+            why = f"exit status {p.returncode}"
+        return {"status": "failed", "backend": job["backend"],
+                "reason": f"{why}: {' | '.join(tail) or 'no output'}"}
+    return json.loads((Path(job["out"]) / "run.json").read_text())

@@ -1,0 +1,67 @@
+"""One render job: scene -> backend.prepare (timed) -> warm-up frames -> timed frames ->
+image.npy, image.png, run.json in the output folder. Runs inside a worker process
+(harness.worker) so a driver or LLVM abort is one failed entry, not a dead run."""
+from __future__ import annotations
+
+import resource
+import time
+from datetime import datetime, timezone
+
+import numpy as np
+
+from backends.base import load_backend
+from scenes.io import scene_from_arg
+from . import __version__, fingerprint, output
+from .metrics import tonemap
+
+
+def summarize(values) -> dict:
+    a = np.asarray(values, np.float64)
+    q1, med, q3 = np.percentile(a, [25, 50, 75])
+    return {"median": float(med), "iqr": float(q3 - q1), "min": float(a.min()),
+            "max": float(a.max()), "n": int(a.size)}
+
+
+def run(job: dict) -> dict:
+    scene = scene_from_arg(job["scene"], job.get("particles"), job.get("seed"),
+                           tuple(job["resolution"]) if job.get("resolution") else None)
+    backend = load_backend(job["backend"])()
+    settings = backend.settings(job.get("settings", {}))
+    t0 = time.perf_counter()
+    backend.prepare(scene, settings)
+    prepare_ms = (time.perf_counter() - t0) * 1e3
+    try:
+        times, stages, frame = [], [], None
+        for i in range(settings["warmup"] + settings["frames"]):
+            t = time.perf_counter()
+            frame = backend.render()            # returns only once the image is read back
+            dt = (time.perf_counter() - t) * 1e3
+            if i >= settings["warmup"]:
+                times.append(dt)
+                stages.append(frame.timings_ms)
+    finally:
+        backend.close()
+    stage_names = sorted({k for s in stages for k in s})
+    img = frame.image.astype(np.float32)
+    ft = summarize(times)
+    result = {
+        "status": "ok", "backend": job["backend"], "settings": settings,
+        "scene": {"id": scene.id, "name": scene.name, "droplets": scene.count,
+                  "resolution": list(scene.camera.resolution), "source": scene.source,
+                  "arg": job["scene"]},
+        "frame_ms": ft["median"], "frame_ms_iqr": ft["iqr"], "frame_ms_stats": ft,
+        "frames_ms": times, "droplets_per_s": scene.count / (ft["median"] / 1e3),
+        "stages_ms": {k: summarize([s.get(k, 0.0) for s in stages])["median"]
+                      for k in stage_names},
+        "prepare_ms": prepare_ms, "counts": frame.counts, "device": frame.device,
+        "frame_extra": frame.extra,
+        "finite": bool(np.isfinite(img).all()),
+        "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        "machine": fingerprint.machine(), "dropbench": __version__,
+        "finished": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+    }
+    out = job["out"]
+    output.write_npy(f"{out}/image.npy", img)
+    output.write_png(f"{out}/image.png", tonemap(img))
+    output.write_json(f"{out}/run.json", result)     # last: its presence marks a finished job
+    return result

@@ -1,0 +1,136 @@
+// Droplet shading (paper 2.2): Snell refraction of the view ray, Lambert + Cook-Torrance for
+// the sun on the front and back points (directly or through the droplet), the Fresnel
+// weights of Table 1, Bouguer absorption, cubemap reflection / refraction.
+// Switches (compiled in only when the scene needs them): HAS_SUN, HAS_DIFFUSE,
+// HAS_ABSORPTION, HAS_ENV, COMPOSITE_OPAQUE, PATHS_FIRST.
+#include "optics.glsl"
+#include "entry_solver.glsl"
+
+uniform float u_ior;
+uniform float u_rough;
+#ifdef HAS_SUN
+uniform vec3 u_sun_dir;      // direction the light travels
+uniform vec3 u_sun_E;        // irradiance
+#endif
+#ifdef HAS_DIFFUSE
+uniform float u_diffuse;
+#endif
+#ifdef HAS_ABSORPTION
+uniform vec3 u_chi;          // 1/length
+#endif
+#ifdef HAS_ENV
+uniform samplerCube u_env;
+vec3 env(vec3 d) { return texture(u_env, d).rgb; }
+#endif
+
+vec3 absorb(float len) {
+#ifdef HAS_ABSORPTION
+    return exp(-u_chi * len);
+#else
+    return vec3(1.0);
+#endif
+}
+
+#ifdef HAS_SUN
+// One sun lobe at a surface point with normal m (on the side where light and viewer are):
+// l toward the light, o toward the viewer; kd, ks the Table 1 factors.
+vec3 sun_lobe(vec3 m, vec3 l, vec3 o, float kd, float ks) {
+    float spec = ct_specular(m, l, o, u_rough) * ks;
+#ifdef HAS_DIFFUSE
+    spec += u_diffuse / PI * max(dot(m, l), 0.0) * kd;
+#endif
+    return u_sun_E * spec;
+}
+
+// Light leaving a surface (normal m) along D is shaded as a reflection of a virtual light at
+// the mirror image of D, so its lobe peaks when D points at the viewer.
+vec3 mirror_of(vec3 D, vec3 m) { return 2.0 * dot(D, m) * m - D; }
+
+// Sunlight refracted into the droplet that reaches point X (outward normal nx) from inside:
+// for each real path, the entry normal, the inside direction F, the transmittance Tin at
+// entry (equal to the exit one at any other point of a sphere), Rf = 1 - T computed
+// directly, and the inside path length.
+struct InPath { vec3 F; float T; float Rf; float len; };
+
+int inside_paths(vec3 nx, float R, out InPath paths[3]) {
+    vec3 L = u_sun_dir;
+    float cpsi = clamp(dot(nx, L), -1.0, 1.0);
+    vec3 perp = nx - cpsi * L;
+    float sp = length(perp);
+    float psi = atan(sp, cpsi);
+    vec3 e2 = sp > 1e-7 ? perp / sp : normalize(cross(L, abs(L.y) < 0.9 ? vec3(0, 1, 0)
+                                                                          : vec3(1, 0, 0)));
+    EntryPaths ep = entry_paths(u_ior, psi);
+#ifdef PATHS_FIRST
+    ep.count = min(ep.count, 1);
+#endif
+    for (int i = 0; i < ep.count; ++i) {
+        float a = ep.alpha[i];
+        vec3 ni = -cos(a) * L + ep.side[i] * sin(a) * e2;
+        paths[i].F = refract_in(L, ni, u_ior);
+        paths[i].T = fresnel_T(cos(a), u_ior);
+        paths[i].Rf = fresnel_R(cos(a), u_ior);   // internal reflectance at the same angle
+        paths[i].len = 2.0 * R * sqrt(max(1.0 - sin(a) * sin(a) / (u_ior * u_ior), 0.0));
+    }
+    return ep.count;
+}
+#endif
+
+struct DropletShade { vec3 color; vec3 transmit; };
+
+// P: front surface point (world), C/R: the droplet, eye: camera position.
+DropletShade shade_droplet(vec3 P, vec3 C, float R, vec3 eye) {
+    vec3 v = normalize(P - eye);
+    vec3 nf = normalize(P - C);
+    float eta = u_ior;
+    float Tv = fresnel_T(-dot(v, nf), eta);
+    vec3 col = vec3(0.0);
+#ifdef HAS_ENV
+    col += fresnel_R(-dot(v, nf), eta) * env(reflect(v, nf));
+#endif
+    // view ray inside, to the exact back point of the sphere (no cancellation: b < 0)
+    vec3 t = refract_in(v, nf, eta);
+    vec3 pc = P - C;
+    float b = dot(pc, t);
+    float chord = max(-b + sqrt(max(b * b - (dot(pc, pc) - R * R), 0.0)), 0.0);
+    vec3 B = P + chord * t;
+    vec3 nb = normalize(B - C);
+    vec3 a_view = absorb(chord);
+#ifdef HAS_SUN
+    vec3 L = u_sun_dir;
+    vec3 back = vec3(0.0);
+    InPath paths[3];
+    // front point
+    if (dot(L, nf) < 0.0) {                      // direct: kd 1, ks 1 - Tf
+        col += sun_lobe(nf, -L, -v, 1.0, 1.0 - fresnel_T(-dot(L, nf), eta));
+    } else {                                     // refracted: kd Tf, ks Tf^2
+        int np = inside_paths(nf, R, paths);
+        for (int i = 0; i < np; ++i) {
+            vec3 D = refract_out(paths[i].F, nf, eta);
+            col += absorb(paths[i].len) *
+                   sun_lobe(nf, mirror_of(D, nf), -v, paths[i].T, paths[i].T * paths[i].T);
+        }
+    }
+    // back point, seen from inside along -t; m = -nb faces the viewer's side
+    if (dot(L, nb) < 0.0) {                      // direct: kd T, ks Tb T
+        vec3 Fb = refract_in(L, nb, eta);
+        back += sun_lobe(-nb, mirror_of(Fb, -nb), -t, 1.0, fresnel_T(-dot(L, nb), eta));
+    } else {                                     // refracted: kd Tb T, ks Tb (1 - Tb) T
+        int np = inside_paths(nb, R, paths);
+        for (int i = 0; i < np; ++i)
+            back += absorb(paths[i].len) *
+                    sun_lobe(-nb, -paths[i].F, -t, paths[i].T, paths[i].T * paths[i].Rf);
+    }
+    col += Tv * a_view * back;
+#endif
+    DropletShade o;
+    o.transmit = Tv * Tv * a_view;               // exit transmittance equals entry (symmetry)
+#ifdef COMPOSITE_OPAQUE
+#ifdef HAS_ENV
+    col += o.transmit * env(refract_out(t, nb, eta));
+#endif
+    o.transmit = vec3(0.0);
+#endif
+    o.color = col;
+    return o;
+}

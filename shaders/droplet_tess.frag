@@ -1,0 +1,23 @@
+// Droplet fragments of one depth-peeling layer: keep the nearest surface behind the
+// previous layer and in front of the opaque scene, shade it, write colour + transmittance.
+#include "camera.glsl"
+#include "droplet_shading.glsl"
+in vec3 f_pos;
+flat in vec4 f_droplet;
+layout(location = 0) out vec4 o_color;
+layout(location = 1) out vec4 o_transmit;
+uniform sampler2D u_opaque_depth;
+#ifdef PEEL
+uniform sampler2D u_prev_depth;
+#endif
+
+void main() {
+    ivec2 px = ivec2(gl_FragCoord.xy);
+    if (gl_FragCoord.z >= texelFetch(u_opaque_depth, px, 0).r) discard;
+#ifdef PEEL
+    if (gl_FragCoord.z <= texelFetch(u_prev_depth, px, 0).r) discard;
+#endif
+    DropletShade s = shade_droplet(f_pos, f_droplet.xyz, f_droplet.w, u_eye);
+    o_color = vec4(s.color, 1.0);
+    o_transmit = vec4(s.transmit, 1.0);
+}

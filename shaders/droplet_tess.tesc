@@ -1,0 +1,30 @@
+// Tessellation control: cull patches outside the frustum, pick the quad level from the
+// droplet's angular size (one level for inner and outer, so the grid is regular).
+#include "camera.glsl"
+#include "lod.glsl"
+layout(vertices = 1) out;
+in vec4 v_droplet[];
+out vec4 c_droplet[];
+uniform float u_px_scale;     // pixels per unit tangent in the output image
+uniform float u_lod_px;       // allowed error, output pixels
+uniform int u_fixed_level;    // > 0: this level for every droplet (no LOD)
+uniform vec4 u_frustum;       // tan half-angles x, y; near, far
+
+void main() {
+    vec4 d = v_droplet[0];
+    c_droplet[gl_InvocationID] = d;
+    vec3 cv = (u_view * vec4(d.xyz, 1.0)).xyz;
+    int L;
+    if (outside_frustum(cv, d.w, u_frustum.x, u_frustum.y, u_frustum.z, u_frustum.w)) {
+        L = 0;                                   // discards the patch
+    } else if (u_fixed_level > 0) {
+        L = min(u_fixed_level, gl_MaxTessGenLevel);
+    } else {
+        L = lod_level(lod_alpha0(d.w, lod_distance(cv), u_px_scale, u_lod_px),
+                      gl_MaxTessGenLevel);
+    }
+    float l = float(L);
+    gl_TessLevelOuter[0] = l; gl_TessLevelOuter[1] = l;
+    gl_TessLevelOuter[2] = l; gl_TessLevelOuter[3] = l;
+    gl_TessLevelInner[0] = l; gl_TessLevelInner[1] = l;
+}

@@ -1,0 +1,33 @@
+// Tessellation evaluation: the front cap of the droplet (paper 2.1.2). ORIENT_PAPER: the
+// hemisphere faces along the camera's view z, as in the paper; otherwise it faces the eye
+// and spans exactly the visible cap (rim at cos(theta) = R/d, the true silhouette).
+#include "camera.glsl"
+#include "lod.glsl"
+layout(quads, equal_spacing, ccw) in;
+in vec4 c_droplet[];
+out vec3 f_pos;
+flat out vec4 f_droplet;
+
+void main() {
+    vec4 d = c_droplet[0];
+    vec3 z, x, y;
+    float sin_max;
+#ifdef ORIENT_PAPER
+    z = u_cam_back; x = u_cam_right; y = u_cam_up;
+    sin_max = 1.0;
+#else
+    vec3 to_eye = u_eye - d.xyz;
+    float dist = length(to_eye);
+    z = to_eye / dist;
+    vec3 ref = abs(z.y) < 0.9 ? vec3(0.0, 1.0, 0.0) : vec3(1.0, 0.0, 0.0);
+    x = normalize(cross(ref, z));
+    y = cross(z, x);
+    float k = min(d.w / dist, 1.0);
+    sin_max = sqrt(max(1.0 - k * k, 0.0));
+#endif
+    vec3 p = cap_point(gl_TessCoord.xy, sin_max);
+    vec3 world = d.xyz + d.w * (p.x * x + p.y * y + p.z * z);
+    f_pos = world;
+    f_droplet = d;
+    gl_Position = u_proj * u_view * vec4(world, 1.0);
+}

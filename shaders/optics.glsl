@@ -1,0 +1,63 @@
+// Optics shared by every GL backend: Fresnel (direct transmittance forms), refraction,
+// GGX Cook-Torrance terms. All directions are unit vectors.
+#ifndef PI
+#define PI 3.14159265358979
+#endif
+
+// Unpolarized Fresnel transmittance for light crossing from index 1 into eta (or back, the
+// same value by reciprocity), given the cosine on the outside. Direct form, not 1 - R, which
+// loses every digit at grazing incidence.
+float fresnel_T(float cos_o, float eta) {
+    float ci = clamp(cos_o, 0.0, 1.0);
+    float ct = sqrt(max(eta * eta - 1.0 + ci * ci, 0.0)) / eta;   // cosine inside
+    float a = ci + eta * ct, b = eta * ci + ct;
+    float k = 4.0 * eta * ci * ct;
+    return 0.5 * (k / (a * a) + k / (b * b));
+}
+
+// Reflectance, computed directly too: R_s = ((ci - eta ct)/(ci + eta ct))^2 etc.
+float fresnel_R(float cos_o, float eta) {
+    float ci = clamp(cos_o, 0.0, 1.0);
+    float ct = sqrt(max(eta * eta - 1.0 + ci * ci, 0.0)) / eta;
+    float rs = (ci - eta * ct) / (ci + eta * ct);
+    float rp = (eta * ci - ct) / (eta * ci + ct);
+    return 0.5 * (rs * rs + rp * rp);
+}
+
+// Refraction of direction d entering a medium of relative index eta through a surface with
+// outward normal n (dot(d, n) <= 0). Never fails going in.
+vec3 refract_in(vec3 d, vec3 n, float eta) {
+    float ci = clamp(-dot(d, n), 0.0, 1.0);
+    float k = 1.0 / eta;
+    float ct = sqrt(max(1.0 - k * k * (1.0 - ci * ci), 0.0));
+    return normalize(k * d + (k * ci - ct) * n);
+}
+
+// Leaving a sphere: d inside, n outward at the exit point (dot(d, n) >= 0). For a sphere the
+// inside angle never exceeds the critical angle, so this exists; clamped for rounding.
+vec3 refract_out(vec3 d, vec3 n, float eta) {
+    float ci = clamp(dot(d, n), 0.0, 1.0);
+    float st2 = eta * eta * (1.0 - ci * ci);
+    float ct = sqrt(max(1.0 - st2, 0.0));
+    return normalize(eta * (d - ci * n) + ct * n);
+}
+
+float ggx_D(float nh, float a) {
+    float a2 = a * a;
+    float t = nh * nh * (a2 - 1.0) + 1.0;
+    return a2 / (PI * t * t);
+}
+
+float smith_G1(float nx, float a) {
+    float a2 = a * a;
+    return 2.0 * nx / (nx + sqrt(a2 + (1.0 - a2) * nx * nx));
+}
+
+// Cook-Torrance specular radiance per unit irradiance, without the Fresnel factor (Table 1
+// of the paper supplies the Fresnel weights): D G / (4 (m.l)(m.o)) * (m.l).
+float ct_specular(vec3 m, vec3 l, vec3 o, float a) {
+    float ml = dot(m, l), mo = dot(m, o);
+    if (ml <= 0.0 || mo <= 0.0) return 0.0;
+    vec3 h = normalize(l + o);
+    return ggx_D(max(dot(m, h), 0.0), a) * smith_G1(ml, a) * smith_G1(mo, a) / (4.0 * mo);
+}
