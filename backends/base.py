@@ -19,6 +19,7 @@ class Frame:
     timings_ms: dict            # per stage, GL/Dr.Jit work finished before each clock read
     counts: dict                # droplets submitted, primitives, layers used, kept/culled ...
     device: str                 # renderer/device string; figures from different devices never mix
+    coverage: np.ndarray | None = None   # (H, W) fraction of each pixel droplets cover
     extra: dict = field(default_factory=dict)
 
 

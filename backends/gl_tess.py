@@ -156,13 +156,13 @@ class GLTessBackend(Backend):
         gl.set_uniforms(self.resolve, {"u_acc_color": 3, "u_acc_transmit": 4,
                                        "u_opaque_color": 5, "u_ss": s["supersample"]})
         self.resolve_vao.render(moderngl.TRIANGLES, vertices=3)
-        img = gl.read_rgb(self.out_fbo, self.out_size)
+        img, coverage = gl.read_rgba(self.out_fbo, self.out_size)
         timer.lap("resolve")
         counts = {"droplets": n, "primitives": int(sum(prims)),
                   "primitives_layer0": prims[0] if prims else 0, "layers_used": used,
                   "samples_per_layer": samples, "primitives_per_layer": prims,
                   "max_tess_level": self.max_level}
-        return Frame(img, timer.stages, counts, self.device,
+        return Frame(img, timer.stages, counts, self.device, coverage=coverage,
                      extra={"defines": sorted(k for k, v in self.defines.items() if v)})
 
     def close(self) -> None:

@@ -63,5 +63,7 @@ def run(job: dict) -> dict:
     out = job["out"]
     output.write_npy(f"{out}/image.npy", img)
     output.write_png(f"{out}/image.png", tonemap(img))
+    if frame.coverage is not None:
+        output.write_npy(f"{out}/coverage.npy", frame.coverage.astype(np.float32))
     output.write_json(f"{out}/run.json", result)     # last: its presence marks a finished job
     return result

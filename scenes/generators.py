@@ -207,10 +207,10 @@ def hard_cases(count, seed, resolution=DEFAULT_RESOLUTION, **params):
         centers = np.stack([rng.uniform(-0.6, 0.6, n), rng.uniform(0.5, 1.1, n),
                             rng.uniform(-0.4, 0.4, n)], 1)
         radii = rng.uniform(0.03, 0.08, n)
-    else:  # near-plane: surface 1 cm from the eye, so the near plane (5 cm) cuts it
+    else:  # near-plane: surface 4 cm from the eye, so the near plane (5 cm) cuts its cap
         d = cam.pixel_rays(np.array([0.5 * resolution[0]]), np.array([0.6 * resolution[1]]))[0]
-        radii = np.array([0.03])
-        centers = (np.asarray(cam.position) + d * 0.04)[None]
+        radii = np.array([0.1])
+        centers = (np.asarray(cam.position) + d * 0.14)[None]
     return Scene(f"hard-cases:{case}", cam, Droplets(centers, radii), sun=sun, material=mat,
                  occluders=occ)
 

@@ -1,5 +1,6 @@
 // Front-to-back compositing of one peel layer with RGB transmittance:
 // C += tau * C_layer; tau *= tau_layer. A layer texel no droplet wrote (alpha 0) passes all.
+// The transmittance's alpha accumulates droplet coverage.
 in vec2 v_ndc;
 layout(location = 0) out vec4 o_color;
 layout(location = 1) out vec4 o_transmit;
@@ -8,12 +9,15 @@ uniform int u_first;
 void main() {
     ivec2 px = ivec2(gl_FragCoord.xy);
     vec3 c = vec3(0.0), tau = vec3(1.0);
+    float covered = 0.0;
     if (u_first == 0) {
         c = texelFetch(u_acc_color, px, 0).rgb;
-        tau = texelFetch(u_acc_transmit, px, 0).rgb;
+        vec4 t = texelFetch(u_acc_transmit, px, 0);
+        tau = t.rgb;
+        covered = t.a;
     }
     vec4 lc = texelFetch(u_layer_color, px, 0);
     vec3 lt = lc.a > 0.0 ? texelFetch(u_layer_transmit, px, 0).rgb : vec3(1.0);
     o_color = vec4(c + tau * lc.rgb, 1.0);
-    o_transmit = vec4(tau * lt, 1.0);
+    o_transmit = vec4(tau * lt, max(covered, lc.a));
 }

@@ -153,11 +153,11 @@ class OpaqueScene:
         ctx.disable(moderngl.DEPTH_TEST)
 
 
-def read_rgb(fbo, size) -> np.ndarray:
-    """RGBA32F framebuffer -> (H, W, 3) float32, row 0 at the top."""
+def read_rgba(fbo, size) -> tuple[np.ndarray, np.ndarray]:
+    """RGBA32F framebuffer -> (H, W, 3) colour and (H, W) alpha, float32, row 0 at the top."""
     w, h = size
-    a = np.frombuffer(fbo.read(components=4, dtype="f4"), np.float32).reshape(h, w, 4)
-    return np.ascontiguousarray(a[::-1, :, :3])
+    a = np.frombuffer(fbo.read(components=4, dtype="f4"), np.float32).reshape(h, w, 4)[::-1]
+    return np.ascontiguousarray(a[..., :3]), np.ascontiguousarray(a[..., 3])
 
 
 def egl_device_env():

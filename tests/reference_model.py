@@ -1,0 +1,217 @@
+"""Float64 reference of the droplet shading model, written independently of the GLSL:
+the refracted-light entry points come from plain bisection on the unsquared relation, so the
+shader's Newton solver is checked, not copied. Also a per-pixel CPU ray caster that
+composites droplets front to back, for the depth-peeling test."""
+from __future__ import annotations
+
+import numpy as np
+
+from scenes import environment as envmod
+
+
+def _unit(v):
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def _dot(a, b):
+    return np.sum(a * b, axis=-1)
+
+
+def fresnel(ci, eta):
+    """(T, R) unpolarized for outside cosine ci, computed from the amplitude coefficients."""
+    ci = np.clip(ci, 0, 1)
+    st = np.sqrt(1 - ci * ci) / eta
+    ct = np.sqrt(1 - st * st)
+    rs = (ci - eta * ct) / (ci + eta * ct)
+    rp = (eta * ci - ct) / (eta * ci + ct)
+    ts = 2 * ci / (ci + eta * ct)
+    tp = 2 * ci / (eta * ci + ct)
+    k = eta * ct / np.maximum(ci, 1e-300)          # flux ratio of the transmitted beam
+    T = np.where(ci > 0, 0.5 * k * (ts * ts + tp * tp), 0.0)
+    return T, 0.5 * (rs * rs + rp * rp)
+
+
+def g(alpha, n):
+    return 2 * np.arcsin(np.sin(alpha) / n) - alpha
+
+
+def entry_paths(n, psi, iters=200):
+    """All alpha in [0, pi/2] with g(alpha) = +psi (side +1) or -psi (side -1), by bisection on
+    each monotone piece. psi: (M,). Returns alpha (M,3) NaN-padded sorted, side (M,3), count."""
+    psi = np.asarray(psi, np.float64)
+    a_c = np.arccos(np.sqrt((n * n - 1) / 3)) if n < 2 else np.pi / 2
+    pieces = [(0.0, a_c)] + ([(a_c, np.pi / 2)] if a_c < np.pi / 2 else [])
+    roots, sides = [], []
+    for s, y in ((1.0, psi), (-1.0, -psi)):
+        for lo0, hi0 in pieces:
+            glo, ghi = g(lo0, n), g(hi0, n)
+            ok = (np.minimum(glo, ghi) <= y) & (y <= np.maximum(glo, ghi))
+            if s < 0:
+                ok &= psi > 0
+            if lo0 > 0:
+                ok &= y != glo                  # the caustic root belongs to the first piece
+            lo = np.full_like(psi, lo0)
+            hi = np.full_like(psi, hi0)
+            inc = ghi > glo
+            for _ in range(iters):
+                mid = 0.5 * (lo + hi)
+                below = (g(mid, n) < y) == inc
+                lo = np.where(below, mid, lo)
+                hi = np.where(below, hi, mid)
+            roots.append(np.where(ok, 0.5 * (lo + hi), np.nan))
+            sides.append(np.where(ok, s, np.nan))
+    pad = [np.full_like(psi, np.nan)] * max(0, 3 - len(roots))
+    a = np.stack(roots + pad, 1)
+    sd = np.stack(sides + pad, 1)
+    order = np.argsort(np.where(np.isnan(a), np.inf, a), axis=1)
+    a = np.take_along_axis(a, order, 1)[:, :3]
+    sd = np.take_along_axis(sd, order, 1)[:, :3]
+    return a, sd, np.sum(~np.isnan(a), axis=1)
+
+
+def refract_in(d, n, eta):
+    ci = np.clip(-_dot(d, n), 0, 1)[..., None]
+    k = 1 / eta
+    ct = np.sqrt(np.maximum(1 - k * k * (1 - ci * ci), 0))
+    return _unit(k * d + (k * ci - ct) * n)
+
+
+def refract_out(d, n, eta):
+    ci = np.clip(_dot(d, n), 0, 1)[..., None]
+    ct = np.sqrt(np.maximum(1 - eta * eta * (1 - ci * ci), 0))
+    return _unit(eta * (d - ci * n) + ct * n)
+
+
+def ggx_spec(m, l, o, a):
+    ml, mo = _dot(m, l), _dot(m, o)
+    h = _unit(l + o)
+    nh = np.maximum(_dot(m, h), 0)
+    a2 = a * a
+    D = a2 / (np.pi * (nh * nh * (a2 - 1) + 1) ** 2)
+    G1 = lambda x: 2 * x / (x + np.sqrt(a2 + (1 - a2) * x * x))   # noqa: E731
+    val = D * G1(np.maximum(ml, 1e-30)) * G1(np.maximum(mo, 1e-30)) / (4 * np.maximum(mo, 1e-30))
+    return np.where((ml > 0) & (mo > 0), val, 0.0)
+
+
+class Model:
+    """The paper's shading model (DESIGN.md, shaders/droplet_shading.glsl) in float64."""
+
+    def __init__(self, scene, composite="transmit", paths="all"):
+        m, sun = scene.material, scene.sun
+        self.eta, self.rough, self.kd = m.ior, m.roughness, m.diffuse_weight
+        self.chi = np.asarray(m.absorption, np.float64)
+        self.L = _unit(np.asarray(sun.direction, np.float64))
+        self.E = np.asarray(sun.irradiance, np.float64)
+        self.env = scene.environment
+        self.cube = envmod.bake_cubemap(self.env) if self.env.type != "none" else None
+        self.composite, self.paths = composite, paths
+
+    def env_rad(self, d):
+        if self.cube is None:
+            return np.zeros(d.shape[:-1] + (3,))
+        return envmod.sample_cubemap(self.cube, d.reshape(-1, 3)).reshape(d.shape[:-1] + (3,))
+
+    def lobe(self, m, l, o, kd, ks):
+        val = ggx_spec(m, l, o, self.rough) * ks
+        val = val + self.kd / np.pi * np.maximum(_dot(m, l), 0) * kd
+        return val[..., None] * self.E
+
+    def inside(self, nx, R):
+        """Per real path: inside direction F (M,3), T, Rf, length (M,), valid mask."""
+        L = self.L
+        cpsi = np.clip(_dot(nx, L), -1, 1)
+        perp = nx - cpsi[:, None] * L
+        sp = np.linalg.norm(perp, axis=1)
+        psi = np.arctan2(sp, cpsi)
+        fallback = _unit(np.cross(L, [0, 1, 0] if abs(L[1]) < 0.9 else [1, 0, 0]))
+        e2 = np.where(sp[:, None] > 1e-12, perp / np.maximum(sp, 1e-300)[:, None], fallback)
+        a, side, cnt = entry_paths(self.eta, psi)
+        out = []
+        kmax = 1 if self.paths == "first" else 3
+        for i in range(kmax):
+            ok = i < cnt
+            ai = np.where(ok, a[:, i], 0.0)
+            si = np.where(ok, side[:, i], 1.0)
+            ni = -np.cos(ai)[:, None] * L + (si * np.sin(ai))[:, None] * e2
+            F = refract_in(np.broadcast_to(L, ni.shape), ni, self.eta)
+            T, Rf = fresnel(np.cos(ai), self.eta)
+            ln = 2 * R * np.sqrt(1 - (np.sin(ai) / self.eta) ** 2)
+            out.append((F, T, Rf, ln, ok))
+        return out
+
+    def shade(self, P, C, R, eye):
+        """P (M,3) front points on the sphere (C (M,3), R (M,)); returns colour, transmit."""
+        v = _unit(P - eye)
+        nf = _unit(P - C)
+        eta = self.eta
+        Tv, Rv = fresnel(-_dot(v, nf), eta)
+        col = Rv[:, None] * self.env_rad(v - 2 * _dot(v, nf)[:, None] * nf)
+        t = refract_in(v, nf, eta)
+        pc = P - C
+        b = _dot(pc, t)
+        chord = np.maximum(-b + np.sqrt(np.maximum(b * b - (_dot(pc, pc) - R * R), 0)), 0)
+        B = P + chord[:, None] * t
+        nb = _unit(B - C)
+        a_view = np.exp(-self.chi * chord[:, None])
+        L = np.broadcast_to(self.L, P.shape)
+        mirror = lambda D, m: 2 * _dot(D, m)[:, None] * m - D     # noqa: E731
+
+        direct_f = _dot(L, nf) < 0
+        Tf, _ = fresnel(-_dot(L, nf), eta)
+        front = np.where(direct_f[:, None], self.lobe(nf, -L, -v, 1.0, 1 - Tf), 0.0)
+        for F, T, Rf, ln, ok in self.inside(nf, R):
+            D = refract_out(F, nf, eta)
+            c = np.exp(-self.chi * ln[:, None]) * self.lobe(nf, mirror(D, nf), -v, T, T * T)
+            front += np.where((~direct_f & ok)[:, None], c, 0.0)
+
+        direct_b = _dot(L, nb) < 0
+        Tb, _ = fresnel(-_dot(L, nb), eta)
+        Fb = refract_in(L, nb, eta)
+        back = np.where(direct_b[:, None], self.lobe(-nb, mirror(Fb, -nb), -t, 1.0, Tb), 0.0)
+        for F, T, Rf, ln, ok in self.inside(nb, R):
+            c = np.exp(-self.chi * ln[:, None]) * self.lobe(-nb, -F, -t, T, T * Rf)
+            back += np.where((~direct_b & ok)[:, None], c, 0.0)
+        col = col + front + Tv[:, None] * a_view * back
+        trans = (Tv * Tv)[:, None] * a_view
+        if self.composite == "opaque":
+            col = col + trans * self.env_rad(refract_out(t, nb, eta))
+            trans = np.zeros_like(trans)
+        return col, trans
+
+
+def ray_sphere_front(o, d, C, R):
+    """Nearest front hit distance of rays (o, d (M,3)) with spheres C (K,3), R (K,): (M,K)."""
+    oc = o[None, :] - C if o.ndim == 1 else o[:, None, :] - C[None]
+    oc = np.broadcast_to(oc, (d.shape[0], C.shape[0], 3))
+    b = np.einsum("mkj,mj->mk", oc, d)
+    c = np.einsum("mkj,mkj->mk", oc, oc) - R[None] ** 2
+    disc = b * b - c
+    t = np.where(disc >= 0, -b - np.sqrt(np.maximum(disc, 0)), np.inf)
+    return np.where(t > 0, t, np.inf)
+
+
+def render_pixels(scene, px, py, layers=8, composite="transmit", paths="all"):
+    """Reference colour of the given pixel centres: droplets hit along each ray, nearest first,
+    composited front to back over the environment (scenes without occluders)."""
+    assert not scene.occluders, "reference caster handles droplets over the environment only"
+    model = Model(scene, composite, paths)
+    cam = scene.camera
+    eye = np.asarray(cam.position, np.float64)
+    d = cam.pixel_rays(px, py)
+    C = scene.droplets.centers.astype(np.float64)
+    R = scene.droplets.radii.astype(np.float64)
+    t = ray_sphere_front(eye, d, C, R)
+    order = np.argsort(t, axis=1)[:, :layers]
+    acc = np.zeros((len(d), 3))
+    tau = np.ones((len(d), 3))
+    for k in range(order.shape[1]):
+        idx = order[:, k]
+        tk = t[np.arange(len(d)), idx]
+        hit = np.isfinite(tk)
+        if not hit.any():
+            break
+        P = eye + np.where(hit, tk, 1.0)[:, None] * d
+        col, tr = model.shade(P, C[idx], R[idx], eye)
+        acc += np.where(hit[:, None], tau * col, 0)
+        tau = np.where(hit[:, None], tau * tr, tau)
+    return acc + tau * model.env_rad(d)
