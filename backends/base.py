@@ -83,6 +83,11 @@ class Backend:
     def settings(self, given: dict) -> dict:
         return parse_settings({**COMMON, **self.options}, given)
 
+    def cache_identity(self, settings: dict) -> dict | None:
+        """What besides scene and settings fixes this backend's image (for the GT cache);
+        None: never cached (speed measurements must be fresh)."""
+        return None
+
     def prepare(self, scene: Scene, settings: dict) -> None:
         raise NotImplementedError
 

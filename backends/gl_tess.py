@@ -75,7 +75,7 @@ class GLTessBackend(Backend):
                "u_chi": m.absorption, "u_env": 0, "u_opaque_depth": 1, "u_prev_depth": 2}
         d = scene.droplets
         data = np.concatenate([d.centers, d.radii[:, None]], axis=1).astype("f4")
-        self.vbo = ctx.buffer(data.tobytes())
+        self.vbo = ctx.buffer(data.tobytes() if len(data) else b"\0" * 16)   # GL: no empty buffers
         self.vaos = []
         for p in self.progs:
             gl.set_uniforms(p, uni)

@@ -75,8 +75,12 @@ def cmd_render(a):
            "settings": _settings(a.set), "out": a.out}
     cls().settings(job["settings"])
     r = render_job.run(job)
-    _emit(a, r, f"{a.backend}: {r['scene']['id']}  frame {r['frame_ms']:.1f} ms "
-          f"(IQR {r['frame_ms_iqr']:.1f}), {r['droplets_per_s']:.3g} droplets/s -> {a.out}/")
+    if r.get("cache_hit"):
+        text = f"{a.backend}: {r['scene']['id']}  GT cache hit ({r['cached_from']}) -> {a.out}/"
+    else:
+        text = (f"{a.backend}: {r['scene']['id']}  frame {r['frame_ms']:.1f} ms (IQR "
+                f"{r['frame_ms_iqr']:.1f}), {r['droplets_per_s']:.3g} droplets/s -> {a.out}/")
+    _emit(a, r, text)
     return 0
 
 

@@ -11,7 +11,7 @@ import numpy as np
 
 from backends.base import load_backend
 from scenes.io import scene_from_arg
-from . import __version__, fingerprint, output
+from . import __version__, fingerprint, gt_cache, output
 from .metrics import tonemap
 
 
@@ -27,6 +27,10 @@ def run(job: dict) -> dict:
                            tuple(job["resolution"]) if job.get("resolution") else None)
     backend = load_backend(job["backend"])()
     settings = backend.settings(job.get("settings", {}))
+    identity = backend.cache_identity(settings) if job.get("use_cache", True) else None
+    ckey = gt_cache.key(scene, job["backend"], settings, identity) if identity else None
+    if ckey and (hit := gt_cache.lookup(ckey)):
+        return gt_cache.restore(hit, job["out"])
     t0 = time.perf_counter()
     backend.prepare(scene, settings)
     prepare_ms = (time.perf_counter() - t0) * 1e3
@@ -65,5 +69,9 @@ def run(job: dict) -> dict:
     output.write_png(f"{out}/image.png", tonemap(img))
     if frame.coverage is not None:
         output.write_npy(f"{out}/coverage.npy", frame.coverage.astype(np.float32))
+    if ckey:
+        result.update(cache_hit=False, cache_key=ckey)
     output.write_json(f"{out}/run.json", result)     # last: its presence marks a finished job
+    if ckey:
+        gt_cache.store(ckey, out)
     return result

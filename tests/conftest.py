@@ -18,6 +18,25 @@ def need_gl():
         pytest.skip(f"no GL: {why}")
 
 
+@functools.lru_cache(maxsize=None)
+def mitsuba_available():
+    from backends.mitsuba_gt import MitsubaBackend
+    return MitsubaBackend.available()
+
+
+@pytest.fixture
+def need_mitsuba():
+    ok, why = mitsuba_available()
+    if not ok:
+        pytest.skip(f"no Mitsuba: {why}")
+
+
+@pytest.fixture(autouse=True)
+def private_gt_cache(tmp_path, monkeypatch):
+    """Each test gets its own GT cache, so no test reads another's (or a user's) images."""
+    monkeypatch.setenv("DROPBENCH_GT_CACHE", str(tmp_path / "gt-cache"))
+
+
 def run_cli(*args, cwd=None):
     """Run the installed CLI as a user would; returns CompletedProcess."""
     return subprocess.run([sys.executable, "-m", "harness.cli", *map(str, args)],

@@ -1,0 +1,122 @@
+"""The gate for every later SSIM: the ground truth and the GL image differ only where the
+models differ. Same camera, same occluders, same environment, same pixels."""
+import json
+
+import numpy as np
+import pytest
+
+from backends.mitsuba_gt import MitsubaBackend, droplet_levels, icosphere, sun_envmap
+from harness.metrics import tonemap
+from scenes import Camera, Droplets, Environment, Scene, Sun
+from scenes.generators import generate
+from skimage.metrics import structural_similarity
+from tests.conftest import run_cli
+from tests.gl_helpers import render, single
+
+pytestmark = [pytest.mark.mitsuba, pytest.mark.usefixtures("need_mitsuba")]
+SSIM = dict(data_range=1, channel_axis=-1, gaussian_weights=True, sigma=1.5,
+            use_sample_covariance=False)
+
+
+def gt(scene, coverage_spp=0, **settings):
+    b = MitsubaBackend()
+    b.prepare(scene, b.settings(settings))
+    fr = b.render()
+    cov = b.render_coverage(coverage_spp) if coverage_spp else None
+    b.close()
+    return fr, cov
+
+
+def test_opaque_only_scene_matches_gl(need_gl):
+    s0 = generate("tire-spray", 10, 0, resolution=(320, 180))
+    scene = Scene("opaque", s0.camera, Droplets(np.zeros((0, 3)), np.zeros(0)),
+                  sun=s0.sun, occluders=s0.occluders)
+    g = render(scene, supersample=4)
+    m, _ = gt(scene, spp=64)
+    ssim = structural_similarity(tonemap(g.image), tonemap(m.image), **SSIM)
+    assert ssim >= 0.99, ssim
+    np.testing.assert_allclose(g.image.mean(axis=(0, 1)), m.image.mean(axis=(0, 1)), rtol=2e-3)
+
+
+def test_single_droplet_same_pixels(need_gl):
+    cam = Camera(position=(0, 0, 3), target=(0, 0, 0), resolution=(320, 180))
+    scene = single((0.5, 0.2, 0), 0.15, cam=cam)
+    g = render(scene, supersample=4)
+    _, cov = gt(scene, coverage_spp=256, spp=4)
+    a, b = g.coverage > 0.5, cov > 0.5
+    iou = (a & b).sum() / (a | b).sum()
+    assert iou >= 0.95, iou
+    yy, xx = np.mgrid[0:180, 0:320]
+    for w in (xx, yy):                       # same centroid: no half-pixel shift
+        assert abs((w * g.coverage).sum() / g.coverage.sum()
+                   - (w * cov).sum() / cov.sum()) < 0.05
+
+
+def test_sun_disk_has_the_scene_irradiance(need_mitsuba):
+    """A white Lambertian plane facing the sun, lit by the envmap with the painted disk only,
+    must show E / pi: checks Mitsuba's lat-long convention and the disk's normalisation."""
+    import mitsuba as mi
+    sun = Sun(direction=(0.4, -0.7, -0.59), irradiance=(2.0, 1.0, 0.5), angular_radius_deg=0.5)
+    scene = Scene("sun", Camera(position=(0, 0, 3), target=(0, 0, 0), resolution=(32, 32)),
+                  Droplets(np.zeros((0, 3)), np.zeros(0)), sun=sun,
+                  environment=Environment(type="none"))
+    env = sun_envmap(scene)
+    n = -np.asarray(sun.direction) / np.linalg.norm(sun.direction)
+    to_world = mi.ScalarTransform4f().look_at(origin=[0, 0, 0], target=list(n), up=[0, 1, 0])
+    d = {"type": "scene", "integrator": {"type": "direct", "emitter_samples": 4},
+         "environment": {"type": "envmap", "bitmap": mi.Bitmap(env)},
+         "plane": {"type": "rectangle", "to_world": to_world,
+                   "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": 1.0}}},
+         "sensor": {"type": "perspective", "fov": 10,
+                    "to_world": mi.ScalarTransform4f().look_at(
+                        origin=list(n * 2), target=[0, 0, 0], up=[0, 1, 0]),
+                    "film": {"type": "hdrfilm", "width": 8, "height": 8,
+                             "rfilter": {"type": "box"}}}}
+    img = np.asarray(mi.render(mi.load_dict(d), spp=256))
+    np.testing.assert_allclose(img.reshape(-1, 3).mean(axis=0), np.array(sun.irradiance) / np.pi,
+                               rtol=0.01)
+
+
+def test_mesh_and_exact_spheres_agree_within_noise():
+    scene = generate("cloud", 1000, 2, resolution=(160, 90))
+    mesh0, _ = gt(scene, spp=32, seed=0)
+    mesh1, _ = gt(scene, spp=32, seed=1)
+    exact, _ = gt(scene, spp=32, seed=2, geometry="exact")
+    floor = np.abs(mesh0.image - mesh1.image).mean()
+    diff = np.abs(mesh0.image - exact.image).mean()
+    assert diff <= 1.1 * floor, (diff, floor)
+    s_floor = structural_similarity(tonemap(mesh0.image), tonemap(mesh1.image), **SSIM)
+    s_diff = structural_similarity(tonemap(mesh0.image), tonemap(exact.image), **SSIM)
+    assert s_diff >= s_floor - 0.01, (s_diff, s_floor)
+    assert exact.counts["spheres"] == 1000 and mesh0.counts["triangles"] > 20 * 1000
+
+
+def test_icosphere_levels_keep_facets_sub_pixel():
+    for k in range(5):
+        v, f, err = icosphere(k)
+        assert len(f) == 20 * 4 ** k and np.allclose(np.linalg.norm(v, axis=1), 1)
+    scene = generate("tire-spray", 2000, 0)
+    levels = droplet_levels(scene, 0.05)
+    assert levels.min() >= 0 and levels.max() <= 6
+    far = generate("hard-cases", 50, 0, params={"case": "subpixel-far"})
+    assert droplet_levels(far, 0.05).max() == 0
+
+
+def test_render_cli_and_gt_cache(tmp_path):
+    out = tmp_path / "r"
+    args = ["render", "hard-cases:grazing-sun", "--particles", 5, "--resolution", "96x54",
+            "--backend", "mitsuba", "--set", "spp=4", "--out", out]
+    p = run_cli(*args)
+    assert p.returncode == 0, p.stderr
+    r = json.loads((out / "run.json").read_text())
+    img = np.load(out / "image.npy")
+    assert img.shape == (54, 96, 3) and img.dtype == np.float32 and np.isfinite(img).all()
+    assert (out / "image.png").exists() and r["frame_ms"] > 0 and r["cache_hit"] is False
+    assert r["device"].startswith("Mitsuba") and "compile" in r["stages_ms"]
+    p = run_cli(*args[:-1], tmp_path / "again")
+    assert p.returncode == 0 and "cache hit" in p.stdout
+    r2 = json.loads((tmp_path / "again" / "run.json").read_text())
+    assert r2["cache_hit"] is True and r2["frame_ms"] is None
+    assert np.array_equal(np.load(tmp_path / "again" / "image.npy"), img)
+    p = run_cli(*args[:-3], "spp=5", "--out", tmp_path / "other")   # other settings: a miss
+    assert json.loads((tmp_path / "other" / "run.json").read_text())["cache_hit"] is False
