@@ -94,6 +94,10 @@ class Backend:
     def render(self) -> Frame:
         raise NotImplementedError
 
+    def extra_coverage(self):
+        """Droplet coverage (H, W) when frames carry none; rendered after the timed frames."""
+        return None
+
     def close(self) -> None:
         pass
 

@@ -78,8 +78,15 @@ def icosphere(level: int):
     return v, f, float(err)
 
 
+def mean_scale(level: int) -> float:
+    """Icosphere vertices go out to R / (1 - e/2): the faceted silhouette then lies within
+    +-e/2 of the sphere's instead of -e..0, so the droplet's area is not biased low and a
+    level is good for twice the size."""
+    return 1.0 / (1.0 - 0.5 * icosphere(level)[2])
+
+
 def droplet_levels(scene: Scene, tol_px: float, max_level: int = 6) -> np.ndarray:
-    """Subdivision per droplet so its facets deviate < tol_px from the sphere on screen."""
+    """Subdivision per droplet so its silhouette deviates < tol_px from the sphere's."""
     cam = scene.camera
     v = cam.view_matrix()
     c = scene.droplets.centers.astype(np.float64) @ v[:3, :3].T + v[:3, 3]
@@ -88,7 +95,7 @@ def droplet_levels(scene: Scene, tol_px: float, max_level: int = 6) -> np.ndarra
     d_eff = np.maximum(np.where(z > 0, z * z / d, 0.0), 1e-6)
     px = 0.5 * cam.resolution[1] / math.tan(math.radians(cam.fov_y_deg) / 2)
     r_px = scene.droplets.radii.astype(np.float64) * px / d_eff
-    errs = np.array([icosphere(k)[2] for k in range(max_level + 1)])
+    errs = np.array([0.5 * icosphere(k)[2] for k in range(max_level + 1)])
     ok = r_px[:, None] * errs[None, :] <= tol_px
     return np.where(ok.any(axis=1), ok.argmax(axis=1), max_level)
 
@@ -103,7 +110,7 @@ def droplet_mesh(scene: Scene, tol_px: float):
         idx = np.flatnonzero(levels == lv)
         vt, ft, _ = icosphere(int(lv))
         vt32 = vt.astype(np.float32)
-        p = C[idx, None, :] + R[idx, None, None] * vt32[None]
+        p = C[idx, None, :] + (R[idx] * np.float32(mean_scale(int(lv))))[:, None, None] * vt32
         pos.append(p.reshape(-1, 3))
         nrm.append(np.broadcast_to(vt32, p.shape).reshape(-1, 3))
         offs = base + np.arange(len(idx), dtype=np.int64)[:, None, None] * len(vt)
@@ -156,9 +163,11 @@ class MitsubaBackend(Backend):
         "max_depth": Option(32, "volpath maximum path depth", int, lo=2, hi=1024),
         "geometry": Option("mesh", "droplets as one icosphere mesh, or one 'exact' sphere each",
                            str, choices=("mesh", "exact")),
-        "mesh_tol_px": Option(0.05, "icosphere facet error allowed, in pixels", float,
+        "mesh_tol_px": Option(0.1, "icosphere silhouette error allowed, in pixels", float,
                               lo=1e-4, hi=10),
         "variant": Option("auto", "Mitsuba variant", str, choices=("auto",) + VARIANTS),
+        "coverage_spp": Option(16, "spp of the droplet-coverage mask rendered with the first "
+                               "frame (0 = none)", int, lo=0, hi=4096),
         "warmup": Option(0, "untimed frames before timing", int, lo=0, hi=100),
         "frames": Option(1, "timed frames", int, lo=1, hi=1000),
     }
@@ -251,14 +260,14 @@ class MitsubaBackend(Backend):
             env = sun_envmap(scene)
             if env.max() > 0:
                 d["environment"] = {"type": "envmap", "bitmap": mi.Bitmap(env)}
-            for i, occ in enumerate(scene.occluders):
-                p, uv, f = occ.mesh()
-                tex = occ.texture.bake(256)
-                emitter = mi.load_dict({"type": "area", "radiance": {
-                    "type": "bitmap", "bitmap": mi.Bitmap(tex), "filter_type": "nearest",
-                    "wrap_mode": "clamp", "raw": True}})
-                d[f"occluder_{i}"] = self._mesh(f"occluder_{i}", p, f, self._props(
-                    bsdf=mi.load_dict(black), emitter=emitter), uv=uv)
+        for i, occ in enumerate(scene.occluders):     # in the coverage scene: black, occluding
+            p, uv, f = occ.mesh()
+            props = {"bsdf": mi.load_dict(black)}
+            if not coverage:
+                props["emitter"] = mi.load_dict({"type": "area", "radiance": {
+                    "type": "bitmap", "bitmap": mi.Bitmap(occ.texture.bake(256)),
+                    "filter_type": "nearest", "wrap_mode": "clamp", "raw": True}})
+            d[f"occluder_{i}"] = self._mesh(f"occluder_{i}", p, f, self._props(**props), uv=uv)
         if scene.count:
             if coverage:
                 look = {"bsdf": black, "emitter": {"type": "area", "radiance": 1.0}}
@@ -299,6 +308,11 @@ class MitsubaBackend(Backend):
         timings = {"compile": compile_ms, "render": max(wall - compile_ms, 0.0)}
         return Frame(img[..., :3], timings, dict(self.counts), f"Mitsuba {self.mi.__version__} "
                      f"{self.variant}", extra={"spp": self.s["spp"], "seed": seed})
+
+    def extra_coverage(self):
+        if not (self.s["coverage_spp"] and self.scene.count):
+            return None
+        return self.render_coverage(self.s["coverage_spp"])
 
     def render_coverage(self, spp: int = 64) -> np.ndarray:
         """(H, W) fraction of each pixel's area covered by droplets (unit emitters over black)."""

@@ -84,34 +84,142 @@ def cmd_render(a):
     return 0
 
 
-def cmd_demo(a):
-    """The main job: the default scene with every available backend, and a report."""
-    from backends.base import registry
-    from . import isolate, report
+def _gt_settings(a):
+    if a.no_gt:
+        return None
+    return {"spp": a.gt_spp, "seeds": [0, 1], **_settings(a.gt_set)}
+
+
+def _scene_spec(a, scene):
+    return {"scene": a.scene, "particles": a.particles, "seed": a.seed,
+            "resolution": list(scene.camera.resolution)}
+
+
+def _progress(a):
+    if a.quiet or a.json:
+        return None
+    return lambda backend, r: print(
+        f"  {backend:12s} " + ("cache hit" if r.get("cache_hit") else
+                               f"{r['frame_ms']:.1f} ms/frame" if r["status"] == "ok"
+                               else f"{r['status']}: {r.get('reason', '')}"), file=sys.stderr)
+
+
+def _machine_summary(scene):
+    from . import fingerprint
+    return {"scene": {"id": scene.id, "name": scene.name, "droplets": scene.count,
+                      "resolution": list(scene.camera.resolution), "source": scene.source},
+            "machine": fingerprint.machine()}
+
+
+def cmd_run(a):
+    """One scene, the chosen backends (default: every available one) and the ground truth."""
+    from . import output, report, runs
     scene = _scene(a)
-    stamp = datetime.now(timezone.utc).strftime("%Y%m%d-%H%M%S")
-    run_dir = Path(a.results) / f"{scene.name.replace(':', '_')}-{stamp}"
-    entries = []
-    for name, ep in sorted(registry().items()):
-        cls = ep.load()
-        ok, why = cls.available()
+    classes = runs.backend_classes(a.backend)
+    avail = {n: c for n, c in classes.items() if n != runs.GT and c.available()[0]}
+    unavailable = {n: c.available()[1] for n, c in classes.items()
+                   if n != runs.GT and n not in avail}
+    settings = runs.split_settings(_settings(a.set), avail)
+    gt = _gt_settings(a)
+    if gt is not None:
+        ok, why = registry_available(runs.GT)
         if not ok:
-            entries.append({"status": "unavailable", "backend": name, "reason": why})
-            continue
-        if not a.quiet:
-            print(f"rendering {scene.id} with {name} ...", file=sys.stderr)
-        job = {"scene": a.scene, "particles": a.particles, "seed": a.seed,
-               "resolution": list(scene.camera.resolution), "backend": name,
-               "settings": _settings(a.set) if name in (a.backend or [name]) else {},
-               "out": str(run_dir / name)}
-        entries.append(isolate.run_isolated(job, timeout_s=a.timeout))
-    path = report.write_run(run_dir, scene, entries)
-    lines = [f"{e['backend']:12s} " + (f"{e['frame_ms']:9.1f} ms/frame  {e['device']}"
-             if e["status"] == "ok" else f"{e['status']}: {e.get('reason', '')}")
-             for e in entries]
-    _emit(a, {"run": str(run_dir), "report": str(path), "entries": entries},
+            print(f"warning: no ground truth ({why}); errors are not measured", file=sys.stderr)
+            gt = None
+    stamp = datetime.now(timezone.utc).strftime("%Y%m%d-%H%M%S")
+    run_dir = Path(a.results) / (a.name or f"{scene.name.replace(':', '_')}-{stamp}")
+    if not a.quiet and not a.json:
+        print(f"run {run_dir}: {scene.id}", file=sys.stderr)
+    point = runs.run_point(_scene_spec(a, scene), settings, run_dir, gt, a.timeout,
+                           _progress(a))
+    for n, why in unavailable.items():
+        point["entries"][n] = {"status": "unavailable", "reason": why, "backend": n}
+    summary = {**_machine_summary(scene), "point": point}
+    output.write_json(run_dir / "summary.json", summary)
+    path = report.write_run(run_dir, summary)
+    floor = (point.get("noise_floor") or {}).get("ssim_droplets")
+    lines = []
+    for n, e in point["entries"].items():
+        if e["status"] == "ok":
+            m = e.get("metrics") or {}
+            lines.append(f"{n:12s} {e['frame_ms']:9.1f} ms/frame  SSIM droplets "
+                         f"{_num(m.get('ssim_droplets'))} (GT floor {_num(floor)})  "
+                         f"{e['device']}")
+        else:
+            lines.append(f"{n:12s} {e['status']}: {e.get('reason', '')}")
+    _emit(a, {"run": str(run_dir), "report": str(path), "point": point},
           "\n".join(lines + [f"report: {path}"]))
-    return 0 if any(e["status"] == "ok" for e in entries) else 1
+    return 0 if any(e["status"] == "ok" for e in point["entries"].values()) else 1
+
+
+def _num(x):
+    return "n/a" if x is None else f"{x:.4f}"
+
+
+def registry_available(name):
+    from backends.base import load_backend
+    return load_backend(name).available()
+
+
+def cmd_sweep(a):
+    from tqdm import tqdm
+    from scenes.io import scene_from_arg
+    from . import output, report, runs
+    grid = runs.parse_grid(a.grid)
+    if not grid:
+        raise InputError("--grid", "give at least one, e.g. --grid 'lod_px=0.25,0.5,1'")
+    classes = {n: c for n, c in runs.backend_classes(a.backend).items()
+               if n != runs.GT and c.available()[0]}
+    if not classes:
+        raise InputError("--backend", "no available backend to sweep")
+    base_sets = _settings(a.set)
+    gt = _gt_settings(a)
+    if gt is not None and not registry_available(runs.GT)[0]:
+        gt = None
+    name = a.name or runs.sweep_name(a.scene, grid, classes, base_sets)
+    sweep_dir = Path(a.results) / name
+    base_scene = _scene(a)
+    points, specs = [], list(runs.sweep_points(grid))
+    # validate every point before rendering any
+    plan = []
+    for values in specs:
+        scene_vals = {k: v for k, v in values.items() if k in runs.SCENE_KEYS}
+        sets = {**base_sets, **{k: v for k, v in values.items() if k not in runs.SCENE_KEYS}}
+        spec = {"scene": a.scene, "particles": scene_vals.get("particles", a.particles),
+                "seed": scene_vals.get("seed", a.seed),
+                "resolution": scene_vals.get("resolution",
+                                             list(base_scene.camera.resolution))}
+        plan.append((values, spec, runs.split_settings(sets, classes)))
+    bar = tqdm(plan, desc=name, unit="point", disable=a.quiet or a.json)
+    for values, spec, settings in bar:
+        bar.set_postfix_str(runs.point_id(values))
+        pdir = sweep_dir / "points" / runs.point_id(values)
+        p = runs.run_point(spec, settings, pdir, gt, a.timeout)
+        p["values"] = values
+        points.append(p)
+    scene = scene_from_arg(a.scene, a.particles, a.seed, tuple(base_scene.camera.resolution))
+    summary = {**_machine_summary(scene), "grid": grid, "points": points}
+    output.write_json(sweep_dir / "sweep.json", summary)
+    path = report.write_sweep(sweep_dir, summary)
+    failed = sum(e["status"] != "ok" for p in points for e in p["entries"].values())
+    _emit(a, {"sweep": str(sweep_dir), "report": str(path), "points": len(points),
+              "failed_entries": failed},
+          f"{len(points)} points, {failed} failed entries; report: {path}")
+    return 0
+
+
+def cmd_compare(a):
+    from . import compare
+    res = compare.compare_paths(a.a, a.b)
+    _emit(a, res, compare.format_comparison(res))
+    return 0
+
+
+def cmd_report(a):
+    from . import report
+    path = report.rebuild(Path(a.run))
+    _emit(a, {"report": str(path)}, f"report: {path}")
+    return 0
 
 
 def build_parser():
@@ -138,17 +246,48 @@ def build_parser():
     r.add_argument("--out", required=True, help="output folder")
     r.set_defaults(fn=cmd_render)
 
-    m = sub.add_parser("demo", help="the main job: default scene, every available backend, "
-                       "report under results/")
-    m.add_argument("scene", nargs="?", default="tire-spray")
-    m.add_argument("--particles", type=int)
-    m.add_argument("--seed", type=int)
-    m.add_argument("--resolution")
-    m.add_argument("--backend", action="append", help="apply --set only to these backends")
-    m.add_argument("--set", action="append", metavar="KEY=VALUE")
-    m.add_argument("--results", default=str(RESULTS))
-    m.add_argument("--timeout", type=float, default=1800, help="seconds per backend")
-    m.set_defaults(fn=cmd_demo)
+    def run_args(x, default_scene=None):
+        if default_scene:
+            x.add_argument("scene", nargs="?", default=default_scene,
+                           help="preset or .toml (default: %(default)s)")
+            x.add_argument("--particles", type=int)
+            x.add_argument("--seed", type=int)
+            x.add_argument("--resolution", help="WIDTHxHEIGHT")
+        else:
+            _scene_args(x)
+        x.add_argument("--backend", action="append",
+                       help="backend to run (repeatable; default: every available one)")
+        x.add_argument("--set", action="append", metavar="[BACKEND.]KEY=VALUE",
+                       help="backend setting; unscoped keys go to every backend that has them")
+        x.add_argument("--gt-spp", type=int, default=64, help="ground-truth samples per pixel")
+        x.add_argument("--gt-set", action="append", metavar="KEY=VALUE",
+                       help="other ground-truth (mitsuba) settings")
+        x.add_argument("--no-gt", action="store_true", help="skip the ground truth")
+        x.add_argument("--results", default=str(RESULTS), help="results folder")
+        x.add_argument("--name", help="run / sweep folder name under --results")
+        x.add_argument("--timeout", type=float, default=1800,
+                       help="seconds per backend render before it counts as failed")
+
+    for cmd, helptext in (("run", "one scene: the backends, the ground truth, a report"),
+                          ("demo", "the main job: 'run' on the default scene (tire-spray)")):
+        m = sub.add_parser(cmd, help=helptext)
+        run_args(m, "tire-spray")
+        m.set_defaults(fn=cmd_run)
+
+    sw = sub.add_parser("sweep", help="the cartesian product of --grid values, resumable")
+    run_args(sw, "tire-spray")
+    sw.add_argument("--grid", action="append", metavar="KEY=V1,V2,...",
+                    help="particles, seed, resolution or a backend setting")
+    sw.set_defaults(fn=cmd_sweep)
+
+    c = sub.add_parser("compare", help="two images (.npy/.png) or two result folders")
+    c.add_argument("a")
+    c.add_argument("b")
+    c.set_defaults(fn=cmd_compare)
+
+    rp = sub.add_parser("report", help="(re)build the HTML report of a run or sweep folder")
+    rp.add_argument("run")
+    rp.set_defaults(fn=cmd_report)
     return p
 
 

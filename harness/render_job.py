@@ -43,6 +43,7 @@ def run(job: dict) -> dict:
             if i >= settings["warmup"]:
                 times.append(dt)
                 stages.append(frame.timings_ms)
+        coverage = frame.coverage if frame.coverage is not None else backend.extra_coverage()
     finally:
         backend.close()
     stage_names = sorted({k for s in stages for k in s})
@@ -67,8 +68,8 @@ def run(job: dict) -> dict:
     out = job["out"]
     output.write_npy(f"{out}/image.npy", img)
     output.write_png(f"{out}/image.png", tonemap(img))
-    if frame.coverage is not None:
-        output.write_npy(f"{out}/coverage.npy", frame.coverage.astype(np.float32))
+    if coverage is not None:
+        output.write_npy(f"{out}/coverage.npy", coverage.astype(np.float32))
     if ckey:
         result.update(cache_hit=False, cache_key=ckey)
     output.write_json(f"{out}/run.json", result)     # last: its presence marks a finished job

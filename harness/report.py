@@ -1,74 +1,269 @@
-"""Self-contained HTML report of a run (images embedded, opens offline)."""
+"""Self-contained HTML reports (images embedded as data URIs, opens offline) for a run (one
+point) or a sweep (many): throughput and error tables, images beside the ground truth with
+SSIM maps, the speed-vs-error plot with its Pareto front, the culling comparison and the
+error split."""
 from __future__ import annotations
 
 import base64
 import html
-from datetime import datetime, timezone
+import io
+import json
 from pathlib import Path
 
-from scenes import Scene
-from . import fingerprint, output
+import numpy as np
+
+from . import output
+from .metrics import tonemap
+
+E = html.escape
 
 
-def _img(path: Path) -> str:
-    data = base64.b64encode(Path(path).read_bytes()).decode()
-    return f'<img alt="{html.escape(path.parent.name)}" src="data:image/png;base64,{data}">'
+def _data_uri(png: bytes) -> str:
+    return "data:image/png;base64," + base64.b64encode(png).decode()
 
 
-def _fmt(x, spec=".1f"):
-    return "" if x is None else format(x, spec)
+def _png(arr: np.ndarray) -> bytes:
+    from PIL import Image
+    buf = io.BytesIO()
+    Image.fromarray((np.clip(arr, 0, 1) * 255 + 0.5).astype(np.uint8)).save(buf, format="PNG")
+    return buf.getvalue()
 
 
-def write_run(run_dir: Path, scene: Scene, entries: list) -> Path:
-    run_dir = Path(run_dir)
-    summary = {"scene": {"id": scene.id, "name": scene.name, "droplets": scene.count,
-                         "resolution": list(scene.camera.resolution), "source": scene.source},
-               "entries": entries, "machine": fingerprint.machine(),
-               "written": datetime.now(timezone.utc).isoformat(timespec="seconds")}
-    output.write_json(run_dir / "summary.json", summary)
-    rows, figs = [], []
-    for e in entries:
-        if e["status"] != "ok":
-            rows.append(f"<tr><td>{html.escape(e['backend'])}</td><td colspan=7 class=bad>"
-                        f"{html.escape(e['status'])}: {html.escape(e.get('reason', ''))}"
-                        "</td></tr>")
+def _img_tag(png: bytes, alt: str) -> str:
+    return f'<img alt="{E(alt)}" src="{_data_uri(png)}">'
+
+
+def _ssim_map_png(smap: np.ndarray) -> bytes:
+    from matplotlib import colormaps
+    rgb = colormaps["magma"](np.clip(1 - smap, 0, 1) ** 0.5)[..., :3]   # bright = large error
+    return _png(rgb)
+
+
+def _f(x, spec=".4f"):
+    if x is None:
+        return "&ndash;"
+    return format(x, spec) if isinstance(x, (int, float)) else E(str(x))
+
+
+def _settings_label(st: dict, varying=None) -> str:
+    keys = varying if varying is not None else sorted(st)
+    return ", ".join(f"{k}={st[k]}" for k in keys if k in st)
+
+
+CSS = """body{font-family:sans-serif;margin:2em;max-width:1500px;color:#222}
+table{border-collapse:collapse;margin:0.5em 0}td,th{border:1px solid #ccc;padding:3px 7px;
+text-align:right;font-size:90%}td.l,th.l{text-align:left}.bad{color:#b00}.below{color:#777}
+figure{display:inline-block;margin:0 1em 1em 0;vertical-align:top}
+figure img{width:480px;image-rendering:pixelated}figcaption{font-size:85%;max-width:480px}
+.plot img{width:720px}"""
+
+
+def _entry_rows(points) -> list[dict]:
+    """Flatten (point, backend entry) pairs with everything a table or plot needs."""
+    rows = []
+    for p in points:
+        floor = (p.get("noise_floor") or {})
+        for name, e in p["entries"].items():
+            r = {"point": p, "backend": name, "entry": e, "status": e["status"],
+                 "floor": floor}
+            if e["status"] == "ok":
+                m = e.get("metrics", {})
+                r.update(frame_ms=e.get("frame_ms"), iqr=e.get("frame_ms_iqr"),
+                         dps=e.get("droplets_per_s"), ssim=m.get("ssim"),
+                         ssim_d=m.get("ssim_droplets"), psnr=m.get("psnr"), flip=m.get("flip"),
+                         counts=e.get("counts", {}), settings=e.get("settings", {}),
+                         device=e.get("device", ""))
+            rows.append(r)
+    return rows
+
+
+def _table(rows, varying) -> str:
+    head = ("<tr><th class=l>backend</th><th class=l>settings</th><th>droplets</th>"
+            "<th>frame ms (median)</th><th>IQR</th><th>droplets/s</th><th>SSIM frame</th>"
+            "<th>SSIM droplets</th><th>PSNR dB</th><th>FLIP</th><th>GT floor (droplets)</th>"
+            "<th>primitives</th><th>layers</th><th class=l>device</th></tr>")
+    body = []
+    for r in rows:
+        pt = r["point"]
+        n = pt.get("scene", {}).get("particles")
+        if r["status"] != "ok":
+            body.append(f"<tr><td class=l>{E(r['backend'])}</td><td class=l colspan=13 "
+                        f"class=bad><span class=bad>{E(r['status'])}: "
+                        f"{E(r['entry'].get('reason', ''))}</span></td></tr>")
             continue
-        c = e["counts"]
-        settings = ", ".join(f"{k}={v}" for k, v in sorted(e["settings"].items()))
-        rows.append(
-            f"<tr><td>{html.escape(e['backend'])}</td><td>{_fmt(e['frame_ms'])}</td>"
-            f"<td>{_fmt(e['frame_ms_iqr'])}</td><td>{e['droplets_per_s']:.3g}</td>"
-            f"<td>{c.get('primitives', '')}</td><td>{c.get('layers_used', '')}</td>"
-            f"<td>{html.escape(e['device'])}</td><td class=small>{html.escape(settings)}</td>"
-            "</tr>")
-        png = run_dir / e["backend"] / "image.png"
-        if png.exists():
-            stages = ", ".join(f"{k} {v:.1f}" for k, v in e["stages_ms"].items())
-            figs.append(f"<figure>{_img(png)}<figcaption><b>{html.escape(e['backend'])}</b>"
-                        f" &mdash; stages (ms, median): {html.escape(stages)}</figcaption>"
-                        "</figure>")
-    m = summary["machine"]
-    doc = f"""<!DOCTYPE html>
-<html lang="en"><head><meta charset="utf-8"><title>dropbench: {html.escape(scene.id)}</title>
-<style>body{{font-family:sans-serif;margin:2em;max-width:1400px}}
-table{{border-collapse:collapse}}td,th{{border:1px solid #ccc;padding:4px 8px;text-align:right}}
-td:first-child{{text-align:left}}.small{{font-size:80%;text-align:left}}.bad{{color:#b00;text-align:left}}
-figure{{display:inline-block;margin:0 1em 1em 0}}img{{max-width:640px;image-rendering:pixelated}}</style>
-</head><body>
-<h1>dropbench run: {html.escape(scene.name)}</h1>
-<p>Scene <code>{html.escape(scene.id)}</code>: {scene.count} droplets,
-{scene.camera.resolution[0]}&times;{scene.camera.resolution[1]} px,
-{len(scene.occluders)} occluders, ior {scene.material.ior:g}.
-Machine: {html.escape(m['cpu'])}, {m['cores']} cores, {m['memory_gib']} GiB.</p>
-<h2>Throughput</h2>
-<table><tr><th>backend</th><th>frame ms (median)</th><th>IQR</th><th>droplets/s</th>
-<th>primitives</th><th>layers</th><th>device</th><th>settings</th></tr>
-{''.join(rows)}</table>
-<h2>Images</h2>
-<p>Tone-mapped linear RGB (exposure 1, sRGB).</p>
-{''.join(figs)}
-</body></html>
-"""
-    path = run_dir / "report.html"
-    output.write_text(path, doc)
+        fl = r["floor"].get("ssim_droplets")
+        below = fl is not None and r["ssim_d"] is not None and r["ssim_d"] >= fl
+        cls = ' class="below" title="within the GT noise floor"' if below else ""
+        c = r["counts"]
+        label = _settings_label({**pt.get("values", {}), **r["settings"]}, varying)
+        body.append(
+            f"<tr><td class=l>{E(r['backend'])}</td><td class=l>{E(label)}</td>"
+            f"<td>{E(str(n if n is not None else c.get('droplets', '')))}</td>"
+            f"<td>{_f(r['frame_ms'], '.1f')}</td><td>{_f(r['iqr'], '.1f')}</td>"
+            f"<td>{_f(r['dps'], '.3g')}</td><td>{_f(r['ssim'])}</td>"
+            f"<td{cls}>{_f(r['ssim_d'])}</td><td>{_f(r['psnr'], '.2f')}</td>"
+            f"<td>{_f(r['flip'])}</td><td>{_f(fl)}</td><td>{_f(c.get('primitives'), 'd')}</td>"
+            f"<td>{_f(c.get('layers_used'), 'd')}</td><td class=l>{E(r['device'])}</td></tr>")
+    return f"<table>{head}{''.join(body)}</table>"
+
+
+def pareto(points_xy):
+    """Indices of the points no other point beats on both (lower x, higher y)."""
+    idx = sorted(range(len(points_xy)), key=lambda i: (points_xy[i][0], -points_xy[i][1]))
+    front, best = [], -np.inf
+    for i in idx:
+        if points_xy[i][1] > best:
+            front.append(i)
+            best = points_xy[i][1]
+    return front
+
+
+def _plot(rows) -> str:
+    pts = [r for r in rows if r["status"] == "ok" and r.get("ssim_d") is not None
+           and r.get("frame_ms")]
+    if not pts:
+        return "<p>No speed-vs-error plot: no entry has both a frame time and a GT metric.</p>"
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(8, 4.5), dpi=100)
+    for b in sorted({r["backend"] for r in pts}):
+        sel = [r for r in pts if r["backend"] == b]
+        ax.scatter([r["frame_ms"] for r in sel], [r["ssim_d"] for r in sel], label=b, s=28)
+    xy = [(r["frame_ms"], r["ssim_d"]) for r in pts]
+    front = pareto(xy)
+    ax.plot([xy[i][0] for i in front], [xy[i][1] for i in front], "k--", lw=1,
+            label="Pareto front")
+    floors = [r["floor"].get("ssim_droplets") for r in pts if r["floor"].get("ssim_droplets")]
+    if floors:
+        ax.axhline(float(np.median(floors)), color="gray", lw=1, ls=":",
+                   label="GT noise floor (median)")
+    ax.set_xscale("log")
+    ax.set_xlabel("frame time, ms (median)")
+    ax.set_ylabel("droplet-region SSIM vs ground truth")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    plt.close(fig)
+    return f'<div class=plot>{_img_tag(buf.getvalue(), "speed vs error")}</div>'
+
+
+def _culling(rows) -> str:
+    sel = [r for r in rows if r["status"] == "ok" and "culling" in r.get("settings", {})
+           and r["counts"].get("culling_passes")]
+    if not sel:
+        return ""
+    out = ["<h2>Culling</h2><table><tr><th class=l>backend</th><th class=l>settings</th>"
+           "<th>frame ms</th><th class=l>kept / culled per pass</th></tr>"]
+    for r in sel:
+        passes = "; ".join(f"{p['name']}: {p['kept']} / {p['culled']}"
+                           for p in r["counts"]["culling_passes"])
+        out.append(f"<tr><td class=l>{E(r['backend'])}</td><td class=l>"
+                   f"{E(_settings_label(r['settings'], ['culling', 'peel_layers', 'small_px']))}"
+                   f"</td><td>{_f(r['frame_ms'], '.1f')}</td><td class=l>{E(passes)}</td></tr>")
+    return "".join(out) + "</table>"
+
+
+def _error_split(points) -> str:
+    out = []
+    for p in points:
+        split = p.get("error_split")
+        if split:
+            out.append(f"<tr><td class=l>{E(point_title(p))}</td>"
+                       + "".join(f"<td>{_f(split.get(k))}</td>"
+                                 for k in ("tessellation", "model", "noise")) + "</tr>")
+    if not out:
+        return ""
+    return ("<h2>Error split (1 - droplet SSIM)</h2><table><tr><th class=l>point</th>"
+            "<th>tessellation (gl-tess vs gl-impostor)</th><th>model (gl-impostor vs GT)"
+            "</th><th>GT noise (seed vs seed)</th></tr>" + "".join(out) + "</table>")
+
+
+def point_title(p) -> str:
+    v = p.get("values") or {}
+    return ", ".join(f"{k}={v[k]}" for k in sorted(v)) or p["scene"]["scene"]
+
+
+def _images(point) -> str:
+    figs = []
+    gts = [g for g in point.get("gt_entries", []) if g["status"] == "ok"]
+    if gts:
+        img = np.load(Path(gts[0]["dir"]) / "image.npy")
+        figs.append(f"<figure>{_img_tag(_png(tonemap(img)), 'ground truth')}<figcaption>"
+                    f"<b>ground truth</b> ({E(gts[0].get('device', ''))}, "
+                    f"spp {gts[0]['settings'].get('spp')}"
+                    f"{', cached' if gts[0].get('cache_hit') else ''})</figcaption></figure>")
+    for name, e in point["entries"].items():
+        if e["status"] != "ok":
+            continue
+        d = Path(e["dir"])
+        img = np.load(d / "image.npy")
+        stages = ", ".join(f"{k} {v:.1f}" for k, v in e.get("stages_ms", {}).items())
+        figs.append(f"<figure>{_img_tag(_png(tonemap(img)), name)}<figcaption><b>{E(name)}"
+                    f"</b> &mdash; stage medians (ms): {E(stages)}</figcaption></figure>")
+        if (d / "ssim_map.npy").exists():
+            m = e.get("metrics", {})
+            figs.append(f"<figure>{_img_tag(_ssim_map_png(np.load(d / 'ssim_map.npy')), name)}"
+                        f"<figcaption>{E(name)}: 1 - SSIM map (bright = error); SSIM "
+                        f"{_f(m.get('ssim'))}, droplets {_f(m.get('ssim_droplets'))}"
+                        "</figcaption></figure>")
+    return "".join(figs)
+
+
+def _page(title, intro, sections) -> str:
+    return (f"<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>"
+            f"{E(title)}</title><style>{CSS}</style></head><body><h1>{E(title)}</h1>{intro}"
+            + "".join(sections) + "</body></html>\n")
+
+
+def _intro(summary) -> str:
+    sc, m = summary["scene"], summary["machine"]
+    return (f"<p>Scene <code>{E(sc['id'])}</code>: {sc['droplets']} droplets, "
+            f"{sc['resolution'][0]}&times;{sc['resolution'][1]} px. Machine: {E(m['cpu'])}, "
+            f"{m['cores']} cores, {m['memory_gib']} GiB. Every speed figure holds for its "
+            "device only. SSIM is computed on one tone map (exposure 1, sRGB) over the full "
+            "frame and over the droplet region (pixels droplets cover, dilated 2 px); a grey "
+            "droplet SSIM is at or above the ground truth's own noise floor (two seeds): an "
+            "error below what the reference can resolve.</p>")
+
+
+def write_run(run_dir: Path, summary: dict) -> Path:
+    p = summary["point"]
+    rows = _entry_rows([p])
+    floor = p.get("noise_floor") or {}
+    sections = ["<h2>Throughput and error</h2>", _table(rows, None),
+                f"<p>GT noise floor: SSIM frame {_f(floor.get('ssim'))}, droplets "
+                f"{_f(floor.get('ssim_droplets'))}.</p>",
+                "<h2>Speed against error</h2>", _plot(rows), _culling(rows), _error_split([p]),
+                "<h2>Images</h2><p>Tone-mapped linear RGB.</p>", _images(p)]
+    path = Path(run_dir) / "report.html"
+    output.write_text(path, _page(f"dropbench run: {summary['scene']['name']}",
+                                  _intro(summary), sections))
     return path
+
+
+def write_sweep(sweep_dir: Path, summary: dict) -> Path:
+    points = summary["points"]
+    rows = _entry_rows(points)
+    varying = sorted(summary["grid"])
+    sections = [f"<p>Grid: {E(json.dumps(summary['grid']))}; {len(points)} points.</p>",
+                "<h2>Speed against error</h2>", _plot(rows), "<h2>All points</h2>",
+                _table(rows, varying), _culling(rows), _error_split(points)]
+    if points:
+        sections += [f"<h2>Images of the last point ({E(point_title(points[-1]))})</h2>",
+                     _images(points[-1])]
+    path = Path(sweep_dir) / "report.html"
+    output.write_text(path, _page(f"dropbench sweep: {summary['scene']['name']}",
+                                  _intro(summary), sections))
+    return path
+
+
+def rebuild(run_dir: Path) -> Path:
+    run_dir = Path(run_dir)
+    for name, fn in (("sweep.json", write_sweep), ("summary.json", write_run)):
+        f = run_dir / name
+        if f.exists():
+            return fn(run_dir, json.loads(f.read_text()))
+    raise FileNotFoundError(f"{run_dir} holds neither summary.json nor sweep.json")

@@ -41,7 +41,7 @@ if [ -x .venv/bin/python ] && [ "$(cat .venv/.dropbench-stamp 2>/dev/null)" = "$
 fi
 [ -x .venv/bin/python ] || { say "creating .venv"; "$py" -m venv .venv; }
 say "installing dropbench and its pinned dependencies into .venv"
-if ! .venv/bin/python -m pip install -q --disable-pip-version-check -e '.[test]' \
+if ! .venv/bin/python -m pip install -q --disable-pip-version-check -e '.[test,flip]' \
     >.venv/pip.log 2>&1; then
   tail -20 .venv/pip.log >&2
   echo "setup: pip install failed (full log: .venv/pip.log)" >&2

@@ -88,7 +88,7 @@ def test_mesh_and_exact_spheres_agree_within_noise():
     s_floor = structural_similarity(tonemap(mesh0.image), tonemap(mesh1.image), **SSIM)
     s_diff = structural_similarity(tonemap(mesh0.image), tonemap(exact.image), **SSIM)
     assert s_diff >= s_floor - 0.01, (s_diff, s_floor)
-    assert exact.counts["spheres"] == 1000 and mesh0.counts["triangles"] > 20 * 1000
+    assert exact.counts["spheres"] == 1000 and mesh0.counts["triangles"] >= 20 * 1000
 
 
 def test_icosphere_levels_keep_facets_sub_pixel():
@@ -96,10 +96,16 @@ def test_icosphere_levels_keep_facets_sub_pixel():
         v, f, err = icosphere(k)
         assert len(f) == 20 * 4 ** k and np.allclose(np.linalg.norm(v, axis=1), 1)
     scene = generate("tire-spray", 2000, 0)
-    levels = droplet_levels(scene, 0.05)
-    assert levels.min() >= 0 and levels.max() <= 6
+    levels = droplet_levels(scene, 0.1)
+    assert levels.min() >= 0 and levels.max() <= 6 and len(np.unique(levels)) >= 2
+    # the silhouette of each chosen level is within tol of the sphere's, in pixels
+    cam = scene.camera
+    z = cam.project(scene.droplets.centers)[:, 2]
+    r_px = scene.droplets.radii * 0.5 * cam.resolution[1] / np.tan(np.radians(20)) / z
+    half_err = np.array([0.5 * icosphere(k)[2] for k in range(7)])[levels]
+    assert (r_px * half_err <= 0.1 * 1.05).mean() > 0.99
     far = generate("hard-cases", 50, 0, params={"case": "subpixel-far"})
-    assert droplet_levels(far, 0.05).max() == 0
+    assert droplet_levels(far, 0.1).max() == 0
 
 
 def test_render_cli_and_gt_cache(tmp_path):

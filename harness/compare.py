@@ -1,0 +1,96 @@
+"""`dropbench compare A B`: two images (.npy linear or .png sRGB), two render folders
+(run.json + image.npy), or two run folders (summary.json): the metric table (A against B as
+the reference) and, for runs, the ratio A/B of every timing."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from scenes import InputError
+from . import metrics
+
+
+def _image(path: Path) -> np.ndarray:
+    if path.suffix == ".npy":
+        return np.load(path).astype(np.float64)
+    if path.suffix == ".png":
+        from PIL import Image
+        s = np.asarray(Image.open(path).convert("RGB"), np.float64) / 255
+        return np.where(s <= 0.04045, s / 12.92, ((s + 0.055) / 1.055) ** 2.4)  # back to linear
+    raise InputError("compare", f"{path}: expected .npy, .png or a result folder")
+
+
+def _renders(path: Path) -> dict:
+    """backend -> render folder, for a render folder or a run folder."""
+    if (path / "run.json").exists():
+        r = json.loads((path / "run.json").read_text())
+        return {r.get("backend", path.name): path}
+    if (path / "summary.json").exists():
+        s = json.loads((path / "summary.json").read_text())
+        return {n: Path(e["dir"]) for n, e in s["point"]["entries"].items() if e["status"] == "ok"}
+    raise InputError("compare", f"{path} holds neither run.json nor summary.json")
+
+
+def _pair(ra: Path, rb: Path) -> dict:
+    a = json.loads((ra / "run.json").read_text())
+    b = json.loads((rb / "run.json").read_text())
+    if a["scene"]["resolution"] != b["scene"]["resolution"]:
+        raise InputError("compare", f"resolutions differ: {a['scene']['resolution']} vs "
+                         f"{b['scene']['resolution']}")
+    mask = None
+    for d in (rb, ra):
+        if (d / "coverage.npy").exists():
+            mask = metrics.droplet_mask(np.load(d / "coverage.npy"))
+            break
+    out = {"metrics": metrics.compare(np.load(ra / "image.npy"), np.load(rb / "image.npy"), mask),
+           "devices": [a.get("device"), b.get("device")], "ratios": {}}
+    if a.get("device") != b.get("device"):
+        out["warning"] = "different devices: timing ratios compare machines, not code"
+    if a.get("frame_ms") and b.get("frame_ms"):
+        out["ratios"]["frame_ms"] = a["frame_ms"] / b["frame_ms"]
+        for k in sorted(set(a.get("stages_ms", {})) & set(b.get("stages_ms", {}))):
+            if b["stages_ms"][k] > 0:
+                out["ratios"][f"stage:{k}"] = a["stages_ms"][k] / b["stages_ms"][k]
+    return out
+
+
+def compare_paths(a, b) -> dict:
+    pa, pb = Path(a), Path(b)
+    for p in (pa, pb):
+        if not p.exists():
+            raise InputError("compare", f"no such file or folder: {p}")
+    if pa.is_file() and pb.is_file():
+        ia, ib = _image(pa), _image(pb)
+        if ia.shape != ib.shape:
+            raise InputError("compare", f"image shapes differ: {ia.shape} vs {ib.shape}")
+        return {"images": [str(pa), str(pb)], "metrics": metrics.compare(ia, ib)}
+    ra, rb = _renders(pa), _renders(pb)
+    common = sorted(set(ra) & set(rb))
+    if not common and len(ra) == len(rb) == 1:
+        common = [(next(iter(ra)), next(iter(rb)))]
+    pairs = {}
+    for c in common:
+        ka, kb = c if isinstance(c, tuple) else (c, c)
+        pairs[ka if ka == kb else f"{ka} vs {kb}"] = _pair(ra[ka], rb[kb])
+    if not pairs:
+        raise InputError("compare", "the two folders share no backend")
+    return {"a": str(pa), "b": str(pb), "pairs": pairs}
+
+
+def format_comparison(res: dict) -> str:
+    def m(d):
+        f = lambda x, s=".4f": "n/a" if x is None else format(x, s)   # noqa: E731
+        return (f"SSIM {f(d['ssim'])}  SSIM droplets {f(d['ssim_droplets'])}  "
+                f"PSNR {f(d['psnr'], '.2f')} dB  FLIP {f(d['flip'])}")
+    if "images" in res:
+        return f"{res['images'][0]} vs {res['images'][1]}: {m(res['metrics'])}"
+    lines = [f"A = {res['a']}, B = {res['b']} (B is the reference)"]
+    for name, p in res["pairs"].items():
+        lines.append(f"{name}: {m(p['metrics'])}")
+        for k, v in p["ratios"].items():
+            lines.append(f"    {k:24s} A/B = {v:.3f}")
+        if p.get("warning"):
+            lines.append(f"    warning: {p['warning']}")
+    return "\n".join(lines)

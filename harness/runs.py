@@ -1,0 +1,153 @@
+"""Runs and sweeps. A point = one scene rendered by the chosen backends and by the ground
+truth (two seeds, for the noise floor); every backend render runs in its own worker process.
+A finished point leaves point.json (written last, atomically), so a sweep resumes by skipping
+the points that have one."""
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+from pathlib import Path
+
+import numpy as np
+
+from backends.base import COMMON, registry
+from scenes import InputError
+from . import isolate, metrics, output
+
+GT = "mitsuba"
+SCENE_KEYS = ("particles", "seed", "resolution")
+
+
+def backend_classes(names=None) -> dict:
+    reg = registry()
+    if names:
+        for n in names:
+            if n not in reg:
+                raise InputError("--backend", f"unknown backend {n!r}; installed: "
+                                 f"{', '.join(sorted(reg))}")
+    return {n: reg[n].load() for n in (names or sorted(reg)) if n in reg}
+
+
+def split_settings(pairs: dict, classes: dict) -> dict:
+    """'key=v' goes to every backend with that option; 'backend.key=v' to that backend."""
+    out = {n: {} for n in classes}
+    for k, v in pairs.items():
+        target, _, key = k.rpartition(".")
+        names = [target] if target else [n for n, c in classes.items()
+                                         if key in c.options or key in COMMON]
+        if target and target not in classes:
+            raise InputError(f"--set {k}", f"backend {target!r} is not in this run "
+                             f"({', '.join(classes)})")
+        if not names:
+            raise InputError(f"--set {k}", f"no backend in this run has a setting {key!r}")
+        for n in names:
+            out[n][key] = v
+    for n, c in classes.items():          # validate now: a typo fails before any render
+        c().settings(out[n])
+    return out
+
+
+def _load_image(d: Path, name="image.npy"):
+    p = Path(d) / name
+    return np.load(p) if p.exists() else None
+
+
+def evaluate(point_dir: Path, entries: dict, gt_entries: list) -> dict:
+    """Metrics of every ok entry against GT seed 0 on the shared droplet mask; noise floor."""
+    ok_gt = [g for g in gt_entries if g["status"] == "ok"]
+    if not ok_gt:
+        return {"noise_floor": None, "mask_pixels": None}
+    ref = _load_image(ok_gt[0]["dir"])
+    cov = _load_image(ok_gt[0]["dir"], "coverage.npy")
+    if cov is None:        # no GT mask: fall back to the first GL coverage
+        cov = next((c for e in entries.values() if e["status"] == "ok"
+                    and (c := _load_image(e["dir"], "coverage.npy")) is not None), None)
+    mask = metrics.droplet_mask(cov) if cov is not None else None
+    floor = metrics.compare(_load_image(ok_gt[1]["dir"]), ref, mask) if len(ok_gt) > 1 else None
+    for e in entries.values():
+        if e["status"] == "ok":
+            img = _load_image(e["dir"])
+            e["metrics"] = metrics.compare(img, ref, mask)
+            _, _, smap = metrics.ssim(img, ref, mask)
+            output.write_npy(Path(e["dir"]) / "ssim_map.npy", smap.astype(np.float32))
+    if mask is not None:
+        output.write_npy(Path(point_dir) / "droplet_mask.npy", mask)
+    return {"noise_floor": floor, "mask_pixels": int(mask.sum()) if mask is not None else None}
+
+
+def run_point(scene_spec: dict, settings: dict, point_dir: Path, gt: dict | None,
+              timeout_s: float = 1800, progress=None) -> dict:
+    """scene_spec: scene/particles/seed/resolution; settings: backend -> settings dict;
+    gt: {'spp': .., 'seeds': [0, 1], ...} or None."""
+    point_dir = Path(point_dir)
+    done = point_dir / "point.json"
+    if done.exists():
+        return json.loads(done.read_text())
+
+    def job(backend, st, sub):
+        j = {**scene_spec, "backend": backend, "settings": st, "out": str(point_dir / sub)}
+        r = isolate.run_isolated(j, timeout_s)
+        r["dir"] = str(point_dir / sub)
+        if progress:
+            progress(backend, r)
+        return r
+
+    gt_entries = []
+    if gt is not None:
+        base = {k: v for k, v in gt.items() if k != "seeds"}
+        for seed in gt.get("seeds", (0, 1)):
+            gt_entries.append(job(GT, {**base, "seed": seed}, f"gt-seed{seed}"))
+    entries = {name: job(name, st, name) for name, st in settings.items() if name != GT}
+    point = {"scene": scene_spec, "settings": settings, "gt": gt, "gt_entries": gt_entries,
+             "entries": entries}
+    point.update(evaluate(point_dir, entries, gt_entries))
+    output.write_json(done, point)
+    return point
+
+
+# --- sweeps ----------------------------------------------------------------------------------
+
+def _value(key, text):
+    text = text.strip()
+    if key == "resolution":
+        from scenes.io import parse_resolution
+        return list(parse_resolution(text))
+    try:
+        x = float(text)
+        return int(x) if x == int(x) and ("e" in text.lower() or "." not in text) else x
+    except ValueError:
+        return text
+
+
+def parse_grid(specs) -> dict:
+    grid = {}
+    for spec in specs or []:
+        key, sep, vals = spec.partition("=")
+        key = key.strip()
+        if not sep or not key or not vals.strip():
+            raise InputError("--grid", f"expected key=v1,v2,...; got {spec!r}")
+        if key in grid:
+            raise InputError("--grid", f"{key!r} given twice")
+        grid[key] = [_value(key, v) for v in vals.split(",") if v.strip()]
+    return grid
+
+
+def point_id(values: dict) -> str:
+    parts = []
+    for k, v in sorted(values.items()):
+        v = "x".join(map(str, v)) if isinstance(v, list) else str(v)
+        parts.append(f"{k.replace('.', '-')}={v}")
+    return "_".join(parts) or "default"
+
+
+def sweep_points(grid: dict):
+    keys = list(grid)
+    for combo in itertools.product(*(grid[k] for k in keys)):
+        yield dict(zip(keys, combo))
+
+
+def sweep_name(scene: str, grid: dict, backends, sets: dict) -> str:
+    blob = json.dumps([scene, grid, sorted(backends), sorted(sets.items())], default=str)
+    return f"sweep-{scene.replace(':', '_').replace('/', '_')}-" \
+           f"{hashlib.sha1(blob.encode()).hexdigest()[:8]}"

@@ -1,0 +1,181 @@
+"""The driver: run / sweep / compare / report, isolation, atomic writes, resumable sweeps."""
+import base64
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from html.parser import HTMLParser
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from harness import output
+from tests.conftest import run_cli
+
+pytestmark = pytest.mark.usefixtures("need_gl")
+TINY = ["--particles", "300", "--resolution", "96x54"]
+
+RUN_JSON_KEYS = {"status": str, "backend": str, "settings": dict, "scene": dict,
+                 "frame_ms": float, "frame_ms_iqr": float, "frames_ms": list,
+                 "droplets_per_s": float, "stages_ms": dict, "prepare_ms": float,
+                 "counts": dict, "device": str, "machine": dict, "finite": bool,
+                 "peak_rss_mib": float, "finished": str}
+
+
+class _Html(HTMLParser):
+    VOID = {"meta", "img", "br", "hr", "link", "input"}
+
+    def __init__(self):
+        super().__init__()
+        self.stack, self.imgs, self.errors = [], [], []
+
+    def handle_starttag(self, tag, attrs):
+        if tag == "img":
+            self.imgs.append(dict(attrs))
+        if tag not in self.VOID:
+            self.stack.append(tag)
+
+    def handle_endtag(self, tag):
+        if tag in self.VOID:
+            return
+        if not self.stack or self.stack[-1] != tag:
+            self.errors.append(f"unbalanced </{tag}> (open: {self.stack[-3:]})")
+        else:
+            self.stack.pop()
+
+
+def check_report(path: Path, base: Path, expect_images=True):
+    """The HTML is well formed and every image it references exists (and decodes)."""
+    text = path.read_text()
+    assert text.startswith("<!DOCTYPE html>")
+    p = _Html()
+    p.feed(text)
+    assert not p.errors and not p.stack, (p.errors, p.stack)
+    assert bool(p.imgs) == expect_images
+    for img in p.imgs:
+        src = img["src"]
+        if src.startswith("data:image/png;base64,"):
+            assert base64.b64decode(src.split(",", 1)[1])[:8] == b"\x89PNG\r\n\x1a\n"
+        else:
+            assert (base / src).exists(), src
+    return text
+
+
+def test_run_writes_results_and_a_readable_report(tmp_path, need_mitsuba):
+    p = run_cli("run", "hard-cases:grazing-sun", *TINY, "--gt-spp", "8", "--results", tmp_path,
+                "--name", "r1", "--set", "lod_px=1")
+    assert p.returncode == 0, p.stderr
+    d = tmp_path / "r1"
+    summary = json.loads((d / "summary.json").read_text())
+    point = summary["point"]
+    e = point["entries"]["gl-tess"]
+    assert e["status"] == "ok" and e["settings"]["lod_px"] == 1.0
+    for k, t in RUN_JSON_KEYS.items():
+        assert isinstance(e[k], t), (k, type(e[k]))
+    assert set(e["scene"]) >= {"id", "droplets", "resolution"} and e["frame_ms"] > 0
+    assert {"cpu", "cores", "packages"} <= set(e["machine"])
+    assert e["metrics"]["ssim"] is not None and point["noise_floor"]["ssim"] is not None
+    assert len(point["gt_entries"]) == 2 and all(g["status"] == "ok" for g in point["gt_entries"])
+    run_json = json.loads((d / "gl-tess" / "run.json").read_text())
+    assert run_json["frame_ms"] == e["frame_ms"]
+    text = check_report(d / "report.html", d)
+    assert "gl-tess" in text and "ground truth" in text and 'alt="speed vs error"' in text
+    # report rebuilds from the folder alone
+    os.remove(d / "report.html")
+    assert run_cli("report", d).returncode == 0 and (d / "report.html").exists()
+
+
+def test_sweep_survives_a_crashing_backend(tmp_path):
+    env = dict(os.environ, DROPBENCH_FAULT="gl-tess:abort")
+    p = subprocess.run([sys.executable, "-m", "harness.cli", "--quiet", "sweep", "tire-spray",
+                        *TINY, "--no-gt", "--grid", "lod_px=0.5,2", "--results", str(tmp_path),
+                        "--name", "s"], capture_output=True, text=True, env=env)
+    assert p.returncode == 0, p.stderr
+    sw = json.loads((tmp_path / "s" / "sweep.json").read_text())
+    assert len(sw["points"]) == 2
+    for pt in sw["points"]:
+        e = pt["entries"]["gl-tess"]
+        assert e["status"] == "failed" and "SIGABRT" in e["reason"]
+    text = check_report(tmp_path / "s" / "report.html", tmp_path / "s", expect_images=False)
+    assert "SIGABRT" in text
+
+
+def test_sweep_grid_runs_and_resumes_after_interrupt(tmp_path):
+    args = [sys.executable, "-m", "harness.cli", "--quiet", "sweep", "tire-spray",
+            "--resolution", "96x54", "--no-gt", "--grid", "particles=200,400",
+            "--grid", "lod_px=0.5,1,2", "--grid", "culling=none", "--results", str(tmp_path),
+            "--name", "s"]
+    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    points = tmp_path / "s" / "points"
+    t0 = time.time()
+    while time.time() - t0 < 120 and len(list(points.glob("*/point.json"))) < 2:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    done = {f.parent.name: f.stat().st_mtime_ns for f in points.glob("*/point.json")}
+    assert 2 <= len(done) < 6, done
+    p = subprocess.run(args, capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    after = {f.parent.name: f.stat().st_mtime_ns for f in points.glob("*/point.json")}
+    assert len(after) == 6
+    assert all(after[k] == v for k, v in done.items())          # finished points not redone
+    sw = json.loads((tmp_path / "s" / "sweep.json").read_text())
+    prims = {(p["values"]["particles"], p["values"]["lod_px"]):
+             p["entries"]["gl-tess"]["counts"]["primitives_layer0"] for p in sw["points"]}
+    assert prims[(200, 0.5)] >= prims[(200, 1)] >= prims[(200, 2)]
+    assert prims[(400, 0.5)] > prims[(200, 0.5)]
+    assert not list(tmp_path.rglob(".*.tmp*"))
+
+
+def test_atomic_writes_keep_the_old_file(tmp_path):
+    f = tmp_path / "run.json"
+    output.write_json(f, {"a": 1})
+    with pytest.raises(TypeError):
+        output.write_json(f, {"a": object()})
+    assert json.loads(f.read_text()) == {"a": 1}
+    assert [p.name for p in tmp_path.iterdir()] == ["run.json"]
+    output.write_npy(tmp_path / "x.npy", np.arange(3))
+    assert np.array_equal(np.load(tmp_path / "x.npy"), np.arange(3))
+
+
+def test_compare_images_and_runs(tmp_path):
+    a, b = tmp_path / "a", tmp_path / "b"
+    for d, lod in ((a, "0.25"), (b, "8")):
+        p = run_cli("render", "hard-cases:grazing-sun", *TINY, "--backend", "gl-tess",
+                    "--set", f"lod_px={lod}", "--out", d)
+        assert p.returncode == 0, p.stderr
+    p = run_cli("--json", "compare", a, b)
+    assert p.returncode == 0, p.stderr
+    res = json.loads(p.stdout)["pairs"]["gl-tess"]
+    assert 0 < res["metrics"]["ssim"] < 1 and "frame_ms" in res["ratios"]
+    p = run_cli("--json", "compare", a / "image.npy", a / "image.npy")
+    assert json.loads(p.stdout)["metrics"]["ssim"] == pytest.approx(1.0)
+    p = run_cli("compare", a, tmp_path / "nope")
+    assert p.returncode == 2 and p.stderr.startswith("error: compare:")
+
+
+def test_bad_settings_fail_before_rendering(tmp_path):
+    p = run_cli("sweep", "cloud", *TINY, "--no-gt", "--grid", "lod_px=0.5,banana",
+                "--results", tmp_path)
+    assert p.returncode == 2 and "lod_px" in p.stderr and "Traceback" not in p.stderr
+    p = run_cli("run", "cloud", *TINY, "--no-gt", "--set", "nosuch=1", "--results", tmp_path)
+    assert p.returncode == 2 and "nosuch" in p.stderr
+    assert not list(tmp_path.rglob("*.npy"))
+
+
+@pytest.mark.skipif(not Path("/usr/bin/chromium").exists(), reason="chromium not installed")
+def test_report_renders_in_headless_chromium(tmp_path):
+    p = run_cli("run", "cloud", *TINY, "--no-gt", "--results", tmp_path, "--name", "c")
+    assert p.returncode == 0, p.stderr
+    shot = tmp_path / "shot.png"
+    subprocess.run(["/usr/bin/chromium", "--headless", "--no-sandbox", "--disable-gpu",
+                    "--disable-background-networking", "--no-first-run",
+                    f"--user-data-dir={tmp_path / 'profile'}", f"--screenshot={shot}",
+                    "--window-size=1400,1000", (tmp_path / "c" / "report.html").as_uri()],
+                   capture_output=True, timeout=120)
+    from PIL import Image
+    im = np.asarray(Image.open(shot).convert("L"), float)
+    assert im.std() > 10          # not a blank page
