@@ -22,9 +22,11 @@ class GLTessBackend(Backend):
                               "camera's view z (the paper)", str, choices=("eye", "paper")),
         "peel_layers": Option(4, "depth-peeling layers K (stops early when a layer is empty)",
                               int, lo=1, hi=64),
-        "composite": Option("transmit", "droplet over what lies behind: 'transmit' (Fresnel "
-                            "transmission x absorption) or 'opaque' (refracted cubemap)", str,
-                            choices=("transmit", "opaque")),
+        # the ground truth decides: 'opaque' matched it better (see the README)
+        "composite": Option("opaque", "droplet over what lies behind: 'opaque' (refracted "
+                            "cubemap, the paper) or 'transmit' (Fresnel transmission x "
+                            "absorption of the layers behind)", str,
+                            choices=("opaque", "transmit")),
         "refracted_paths": Option("all", "light the point with every real refracted sun path "
                                   "or only the first (the paper)", str,
                                   choices=("all", "first")),
@@ -114,7 +116,9 @@ class GLTessBackend(Backend):
         timer.lap("opaque")
         prims, samples, used = [], [], 0
         acc = 0
-        for k in range(s["peel_layers"]):
+        # an opaque droplet hides what is behind it: one layer is the whole image
+        layers = 1 if s["composite"] == "opaque" else s["peel_layers"]
+        for k in range(layers):
             fbo, col, tra, depth = self.layers[k % 2]
             fbo.use()
             ctx.viewport = (0, 0, *self.size)

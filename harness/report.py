@@ -139,6 +139,7 @@ def _plot(rows) -> str:
         ax.axhline(float(np.median(floors)), color="gray", lw=1, ls=":",
                    label="GT noise floor (median)")
     ax.set_xscale("log")
+    ax.margins(x=0.15, y=0.15)
     ax.set_xlabel("frame time, ms (median)")
     ax.set_ylabel("droplet-region SSIM vs ground truth")
     ax.grid(alpha=0.3)

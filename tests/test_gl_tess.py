@@ -138,18 +138,18 @@ def test_depth_peeling_matches_cpu_compositing():
     cam = Camera(position=(0, 0, 2.5), target=(0, 0, 0), resolution=(160, 120), fov_y_deg=35)
     scene = Scene("peel", cam, Droplets(c, r), material=Material(roughness=0.3),
                   environment=Environment(), sun=Sun(irradiance=(1, 1, 1)))
-    fr = render(scene, fixed_level=48, peel_layers=8)
+    fr = render(scene, fixed_level=48, peel_layers=8, composite="transmit")
     assert 3 <= fr.counts["layers_used"] < 8      # stopped early at an empty layer
     # away from any rim, in the image interior
     dists = np.stack([silhouette_distance_px(scene, k) for k in range(12)])
     near_rim = (np.abs(dists) < 2.5).any(axis=0)
     py, px = np.nonzero(~near_rim)
-    want = ref.render_pixels(scene, px + 0.5, py + 0.5, layers=8)
+    want = ref.render_pixels(scene, px + 0.5, py + 0.5, layers=8, composite="transmit")
     got = fr.image[py, px].astype(np.float64)
     err = np.abs(got - want) / (np.abs(want) + 0.02)
     assert np.percentile(err, 99) < 2e-3, np.percentile(err, [50, 99, 100])
     # with one layer only the nearest droplets show: the result must differ where they overlap
-    one = render(scene, fixed_level=48, peel_layers=1)
+    one = render(scene, fixed_level=48, peel_layers=1, composite="transmit")
     assert np.abs(one.image - fr.image).max() > 0.01
 
 
