@@ -9,6 +9,7 @@ import numpy as np
 from scenes import Scene
 from .base import Backend, Frame, Option
 from . import gl
+from .gl.culling import FORMAT, MODES, Culler, droplet_records
 
 
 class GLTessBackend(Backend):
@@ -30,7 +31,12 @@ class GLTessBackend(Backend):
         "refracted_paths": Option("all", "light the point with every real refracted sun path "
                                   "or only the first (the paper)", str,
                                   choices=("all", "first")),
-        "culling": Option("none", "culling mode", str, choices=("none",)),
+        "culling": Option("none", "culling: none, occlusion (transform feedback against the "
+                          "opaque depth), cascade (also before each peel layer), occlusion-hiz "
+                          "(max-depth mip pyramid)", str, choices=MODES),
+        "small_px": Option(0.0, "cull droplets whose projected radius is below this many "
+                           "pixels (0 = off); works with every culling mode", float, lo=0,
+                           hi=1000),
         "device": Option(-1, "EGL device index; -1 = the driver's default", int, lo=-1, hi=64),
     }
 
@@ -76,19 +82,24 @@ class GLTessBackend(Backend):
                "u_sun_E": sun.irradiance, "u_diffuse": m.diffuse_weight,
                "u_chi": m.absorption, "u_env": 0, "u_opaque_depth": 1, "u_prev_depth": 2}
         d = scene.droplets
-        data = np.concatenate([d.centers, d.radii[:, None]], axis=1).astype("f4")
-        self.vbo = ctx.buffer(data.tobytes() if len(data) else b"\0" * 16)   # GL: no empty buffers
-        self.vaos = []
+        self.vbo = ctx.buffer(droplet_records(d.centers, d.radii))
+        self._vaos = {}
         for p in self.progs:
             gl.set_uniforms(p, uni)
-            self.vaos.append(ctx.vertex_array(p, [(self.vbo, "4f", "in_droplet")]))
+        self.culler = None
+        if settings["culling"] != "none" or settings["small_px"] > 0:
+            self.culler = Culler(ctx, settings["culling"], settings["small_px"] * ss,
+                                 scene.count, self.size,
+                                 {**uni, "u_px_scale": gl.px_scale(scene) * ss},
+                                 self.opaque.depth)
 
         def layer():
             c = ctx.texture(self.size, 4, dtype="f4")
             t = ctx.texture(self.size, 4, dtype="f4")
+            i = ctx.texture(self.size, 1, dtype="u4")
             z = ctx.depth_texture(self.size)
             z.compare_func = ""
-            return ctx.framebuffer([c, t], z), c, t, z
+            return ctx.framebuffer([c, t, i], z), c, t, z, i
 
         self.layers = [layer(), layer()]
         self.accs = []
@@ -106,6 +117,14 @@ class GLTessBackend(Backend):
         self.out_fbo = ctx.framebuffer([self.out_tex])
         ctx.patch_vertices = 1
 
+    def vao(self, prog, buf=None):
+        """Vertex array of a program over the droplets (buf None) or a culled list."""
+        key = (id(prog), buf)
+        if key not in self._vaos:
+            src = self.vbo if buf is None else self.culler.kept[buf]
+            self._vaos[key] = self.ctx.vertex_array(prog, [(src, *FORMAT)])
+        return self._vaos[key]
+
     # -- one frame ------------------------------------------------------------------------
     def render(self) -> Frame:
         import moderngl
@@ -114,12 +133,22 @@ class GLTessBackend(Backend):
         timer = gl.Timer(ctx)
         self.opaque.draw()
         timer.lap("opaque")
+        cull = self.culler
+        passes = 0
+        if cull is not None:
+            cull.build_hiz()
+            if cull.hiz is not None:
+                timer.lap("hiz")
+            self.layers[0][0].use()          # transform feedback needs a framebuffer bound
+            draw = cull.first_pass(lambda p: self.vao(p))
+            passes = 1
+            timer.lap("cull_0")
         prims, samples, used = [], [], 0
         acc = 0
         # an opaque droplet hides what is behind it: one layer is the whole image
         layers = 1 if s["composite"] == "opaque" else s["peel_layers"]
         for k in range(layers):
-            fbo, col, tra, depth = self.layers[k % 2]
+            fbo, col, tra, depth, _ = self.layers[k % 2]
             fbo.use()
             ctx.viewport = (0, 0, *self.size)
             fbo.clear(0, 0, 0, 0, depth=1.0)
@@ -130,10 +159,23 @@ class GLTessBackend(Backend):
             self.opaque.depth.use(1)
             if k > 0:
                 self.layers[(k - 1) % 2][3].use(2)
+            prog = self.progs[min(k, 1)]
+            if cull is not None and k > 0 and cull.later is not None:
+                prev = self.layers[(k - 1) % 2]
+                draw = cull.layer_pass(k, lambda p, b: self.vao(p, b), prev[3], prev[4])
+                passes += 1
+                timer.lap(f"cull_{k}")
+                fbo.use()
+                ctx.enable(moderngl.DEPTH_TEST)
+                self.opaque.depth.use(1)
+                self.layers[(k - 1) % 2][3].use(2)
             q = ctx.query(samples=True, primitives=True)
             with q:
-                if n:
-                    self.vaos[min(k, 1)].render(moderngl.PATCHES, vertices=n)
+                if cull is not None:
+                    buf, cmd = draw
+                    self.vao(prog, buf).render_indirect(cmd, moderngl.PATCHES, count=1)
+                elif n:
+                    self.vao(prog).render(moderngl.PATCHES, vertices=n)
             ctx.disable(moderngl.DEPTH_TEST)
             prims.append(int(q.primitives))
             samples.append(int(q.samples))
@@ -163,6 +205,7 @@ class GLTessBackend(Backend):
         img, coverage = gl.read_rgba(self.out_fbo, self.out_size)
         timer.lap("resolve")
         counts = {"droplets": n, "primitives": int(sum(prims)),
+                  "culling_passes": cull.pass_counts(passes) if cull is not None else [],
                   "primitives_layer0": prims[0] if prims else 0, "layers_used": used,
                   "samples_per_layer": samples, "primitives_per_layer": prims,
                   "max_tess_level": self.max_level}

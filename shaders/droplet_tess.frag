@@ -4,8 +4,10 @@
 #include "droplet_shading.glsl"
 in vec3 f_pos;
 flat in vec4 f_droplet;
+flat in uint f_id;
 layout(location = 0) out vec4 o_color;
 layout(location = 1) out vec4 o_transmit;
+layout(location = 2) out uint o_id;         // droplet index + 1 (0: none), for the cascade
 uniform sampler2D u_opaque_depth;
 #ifdef PEEL
 uniform sampler2D u_prev_depth;
@@ -20,4 +22,5 @@ void main() {
     DropletShade s = shade_droplet(f_pos, f_droplet.xyz, f_droplet.w, u_eye);
     o_color = vec4(s.color, 1.0);
     o_transmit = vec4(s.transmit, 1.0);
+    o_id = f_id + 1u;
 }

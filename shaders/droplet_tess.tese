@@ -5,8 +5,10 @@
 #include "lod.glsl"
 layout(quads, equal_spacing, ccw) in;
 in vec4 c_droplet[];
+flat in uint c_id[];
 out vec3 f_pos;
 flat out vec4 f_droplet;
+flat out uint f_id;
 
 void main() {
     vec4 d = c_droplet[0];
@@ -29,5 +31,6 @@ void main() {
     vec3 world = d.xyz + d.w * (p.x * x + p.y * y + p.z * z);
     f_pos = world;
     f_droplet = d;
+    f_id = c_id[0];
     gl_Position = u_proj * u_view * vec4(world, 1.0);
 }

@@ -38,9 +38,10 @@ def device_string(ctx) -> str:
     return f"{i['GL_VENDOR']} | {i['GL_RENDERER']} | {i['GL_VERSION']}"
 
 
-def program(ctx, defines=None, **stages):
+def program(ctx, defines=None, varyings=(), **stages):
     """Compile a program from shader files: program(ctx, vertex_shader='x.vert', ...)."""
-    return ctx.program(**{k: shaders.source(v, defines) for k, v in stages.items()})
+    return ctx.program(varyings=varyings,
+                       **{k: shaders.source(v, defines) for k, v in stages.items()})
 
 
 def set_uniforms(prog, values: dict):

@@ -1,0 +1,118 @@
+"""Droplet culling for the GL backends (paper 2.3): transform-feedback passes whose geometry
+shader (shaders/cull.geom) keeps a droplet only if it can still show, writing the kept ones
+to a buffer in the input's format and counting them into an indirect draw command, so the
+draw that follows needs no CPU round trip. Modes: occlusion (against the opaque depth),
+occlusion-hiz (against a max-depth mip pyramid), cascade (occlusion, then before each
+depth-peeling layer against the previous layer); small_px culls by projected size first."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from . import program, set_uniforms
+
+MODES = ("none", "occlusion", "cascade", "occlusion-hiz")
+CMD_RESET = np.array([0, 1, 0, 0], np.uint32).tobytes()   # count, instances, first, base
+FORMAT = ("4f 1u", "in_droplet", "in_id")                  # centre, radius; droplet index
+STRIDE = 20
+
+
+def droplet_records(centers, radii) -> bytes:
+    """The droplet attribute format every pass reads and the culling passes write."""
+    rec = np.zeros(len(radii), dtype=[("c", "<f4", 3), ("r", "<f4"), ("id", "<u4")])
+    rec["c"], rec["r"], rec["id"] = centers, radii, np.arange(len(radii), dtype=np.uint32)
+    return rec.tobytes() if len(rec) else b"\0" * STRIDE
+
+
+class Culler:
+    def __init__(self, ctx, mode, small_px, n, size, uniforms, opaque_depth):
+        self.ctx, self.mode, self.n, self.size = ctx, mode, n, size
+        self.opaque_depth = opaque_depth
+        occl = mode in ("occlusion", "cascade", "occlusion-hiz")
+        first_defs = {"OCCLUSION": occl, "HIZ": mode == "occlusion-hiz",
+                      "SMALL_PX": small_px > 0}
+        stages = dict(vertex_shader="droplet_tess.vert", geometry_shader="cull.geom")
+        uni = {**uniforms, "u_size": tuple(size), "u_small_px": float(small_px),
+               "u_opaque_depth": 1, "u_prev_depth": 2, "u_prev_id": 8, "u_hiz": 7,
+               "u_hiz_levels": 1 + int(math.floor(math.log2(max(size)))),
+               "u_inv_proj": np.linalg.inv(uniforms["u_proj"])}
+        varyings = ["o_droplet", "o_id"]
+        self.first = program(ctx, first_defs, varyings=varyings, **stages)
+        set_uniforms(self.first, uni)
+        self.later = None
+        if mode == "cascade":
+            self.later = program(ctx, {"CASCADE": True}, varyings=varyings, **stages)
+            set_uniforms(self.later, uni)
+        cap = max(n, 1) * STRIDE
+        self.kept = [ctx.buffer(reserve=cap), ctx.buffer(reserve=cap)]
+        self.cmds = []
+        self.hiz = None
+        if mode == "occlusion-hiz":
+            import moderngl
+            self.hiz = ctx.texture(size, 1, dtype="f4")
+            self.hiz.build_mipmaps()
+            self.hiz.filter = (moderngl.NEAREST_MIPMAP_NEAREST, moderngl.NEAREST)
+            self.levels = uni["u_hiz_levels"]
+            self.hiz_prog = ctx.compute_shader(__import__("shaders").source("hiz.comp"))
+
+    def _cmd(self, k):
+        while len(self.cmds) <= k:
+            self.cmds.append(self.ctx.buffer(reserve=16))
+        return self.cmds[k]
+
+    def build_hiz(self):
+        if self.hiz is None:
+            return
+        ctx = self.ctx
+        w, h = self.size
+        self.opaque_depth.use(3)
+        self.hiz_prog["u_depth"].value = 3
+        for lv in range(self.levels):
+            lw, lh = max(1, w >> lv), max(1, h >> lv)
+            self.hiz_prog["u_from_depth"].value = int(lv == 0)
+            self.hiz.bind_to_image(0, read=True, write=False, level=max(lv - 1, 0))
+            self.hiz.bind_to_image(1, read=False, write=True, level=lv)
+            self.hiz_prog.run((lw + 7) // 8, (lh + 7) // 8, 1)
+            ctx.memory_barrier()
+
+    def first_pass(self, vao_all):
+        """All droplets -> kept[0]; returns (buffer, command) for the layer-0 draw."""
+        cmd = self._cmd(0)
+        cmd.write(CMD_RESET)
+        cmd.bind_to_storage_buffer(0)
+        cmd.bind_to_storage_buffer(1)
+        self.opaque_depth.use(1)
+        if self.hiz is not None:
+            self.hiz.use(7)
+        self.first["u_limit_by_input"].value = 0
+        vao_all(self.first).transform(self.kept[0], vertices=self.n)
+        self.ctx.memory_barrier()
+        return 0, cmd
+
+    def layer_pass(self, k, vao_kept, prev_depth, prev_id):
+        """Before peel layer k >= 1: the cascade re-culls the previous list; the other modes
+        draw the first pass's list again."""
+        if self.later is None:
+            return 0, self.cmds[0]
+        src, dst = (k - 1) % 2, k % 2
+        cmd = self._cmd(k)
+        cmd.write(CMD_RESET)
+        cmd.bind_to_storage_buffer(0)
+        self.cmds[k - 1].bind_to_storage_buffer(1)
+        prev_depth.use(2)
+        prev_id.use(8)
+        self.later["u_limit_by_input"].value = 1
+        vao_kept(self.later, src).transform(self.kept[dst], vertices=self.n)
+        self.ctx.memory_barrier()
+        return dst, cmd
+
+    def pass_counts(self, passes: int) -> list[dict]:
+        """Kept / culled per pass (read after the frame, outside the timed stages)."""
+        out, prev = [], self.n
+        for k in range(passes):
+            kept = int(np.frombuffer(self.cmds[k].read(4), np.uint32)[0])
+            out.append({"name": "first" if k == 0 else f"layer_{k}", "input": prev,
+                        "kept": kept, "culled": prev - kept})
+            prev = kept
+        return out
