@@ -86,6 +86,8 @@ class GLTessBackend(Backend):
         self._vaos = {}
         for p in self.progs:
             gl.set_uniforms(p, uni)
+        from scenes.visibility import surface_crossing
+        self.crossing = int(surface_crossing(scene).sum()) if scene.occluders else 0
         self.culler = None
         if settings["culling"] != "none" or settings["small_px"] > 0:
             self.culler = Culler(ctx, settings["culling"], settings["small_px"] * ss,
@@ -206,6 +208,7 @@ class GLTessBackend(Backend):
         timer.lap("resolve")
         counts = {"droplets": n, "primitives": int(sum(prims)),
                   "culling_passes": cull.pass_counts(passes) if cull is not None else [],
+                  "surface_crossing": self.crossing,
                   "primitives_layer0": prims[0] if prims else 0, "layers_used": used,
                   "samples_per_layer": samples, "primitives_per_layer": prims,
                   "max_tess_level": self.max_level}

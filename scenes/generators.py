@@ -99,8 +99,8 @@ def tire_spray(count, seed, resolution=DEFAULT_RESOLUTION, **params):
     def keep(c, r):
         under_body = ((c[:, 0] > lo[0]) & (c[:, 0] < hi[0]) & (c[:, 2] > lo[2])
                       & (c[:, 2] < hi[2]))
-        return ((c[:, 1] > r) & _outside_cylinder(c, r, tire) & ~(under_body & (c[:, 1] > lo[1] - r))
-                & (np.abs(c[:, 0]) < 3) & (c[:, 2] < 5))
+        return ((c[:, 1] > r) & _outside_cylinder(c, r, tire) & _outside_box(c, r, body)
+                & ~(under_body & (c[:, 1] > lo[1] - r)) & (np.abs(c[:, 0]) < 3) & (c[:, 2] < 5))
 
     c, r = _fill(count, rng, draw, keep)
     cam = Camera(position=(-1.8, 0.8, -2.0), target=(0.0, 0.35, 0.55), fov_y_deg=40,

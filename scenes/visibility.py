@@ -33,3 +33,44 @@ def in_view(scene: Scene) -> np.ndarray:
     p = cam.project(scene.droplets.centers)
     w, h = cam.resolution
     return (p[:, 2] > cam.near) & (p[:, 0] >= 0) & (p[:, 0] < w) & (p[:, 1] >= 0) & (p[:, 1] < h)
+
+
+def surface_crossing(scene: Scene) -> np.ndarray:
+    """True where a droplet's sphere crosses an occluder's surface (the case the paper lets
+    pop under culling): some face of the occluder mesh passes within its radius."""
+    c = scene.droplets.centers.astype(np.float64)
+    r = scene.droplets.radii.astype(np.float64)
+    out = np.zeros(len(r), bool)
+    for occ in scene.occluders:
+        p, _, f = occ.mesh()
+        tri = p.astype(np.float64)[f]
+        for s in range(0, len(c), 4096):
+            d = _point_triangle_distance(c[s:s + 4096], tri)
+            out[s:s + 4096] |= d.min(axis=1) < r[s:s + 4096]
+    return out
+
+
+def _point_triangle_distance(pts, tri):
+    """Distance (N, F) from points to triangles (F, 3, 3), by sampling-free closest points:
+    the plane distance inside, else the nearest edge."""
+    a, b, cc = tri[:, 0], tri[:, 1], tri[:, 2]
+    n = np.cross(b - a, cc - a)
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    rel = pts[:, None, :] - a[None]
+    h = np.einsum("nfk,fk->nf", rel, n)
+    proj = pts[:, None, :] - h[..., None] * n[None]
+
+    def inside(p):
+        def side(u, v):
+            return np.einsum("nfk,fk->nf", np.cross(v[None] - u[None], p - u[None]), n)
+        return (side(a, b) >= 0) & (side(b, cc) >= 0) & (side(cc, a) >= 0)
+
+    def seg(u, v):
+        e = v - u
+        t = np.clip(np.einsum("nfk,fk->nf", pts[:, None, :] - u[None], e)
+                    / np.einsum("fk,fk->f", e, e), 0, 1)
+        q = u[None] + t[..., None] * e[None]
+        return np.linalg.norm(pts[:, None, :] - q, axis=-1)
+
+    edge = np.minimum(np.minimum(seg(a, b), seg(b, cc)), seg(cc, a))
+    return np.where(inside(proj), np.abs(h), edge)

@@ -107,6 +107,14 @@ class Culler:
         self.ctx.memory_barrier()
         return dst, cmd
 
+    def kept_ids(self, k: int) -> np.ndarray:
+        """Indices of the droplets pass k kept (for tests; reads the GPU buffers)."""
+        n = int(np.frombuffer(self.cmds[k].read(4), np.uint32)[0])
+        buf = self.kept[0 if self.later is None else k % 2]
+        rec = np.frombuffer(buf.read(n * STRIDE), np.uint32).reshape(n, 5) if n else \
+            np.zeros((0, 5), np.uint32)
+        return np.sort(rec[:, 4])
+
     def pass_counts(self, passes: int) -> list[dict]:
         """Kept / culled per pass (read after the frame, outside the timed stages)."""
         out, prev = [], self.n

@@ -1,0 +1,111 @@
+"""Culling in gl-tess: the same image as no culling, a superset of the visible droplets,
+and the surface-crossing case measured."""
+import numpy as np
+import pytest
+
+from backends.gl_tess import GLTessBackend
+from scenes.generators import generate
+from scenes.shapes import ray_mesh_t
+from scenes.visibility import surface_crossing
+from tests.gl_helpers import render
+
+pytestmark = [pytest.mark.gl, pytest.mark.usefixtures("need_gl")]
+MODES = ("occlusion", "cascade", "occlusion-hiz")
+
+
+@pytest.mark.parametrize("name", ["tire-spray", "rain"])
+def test_every_mode_gives_the_image_of_none(name):
+    from harness.metrics import droplet_mask, ssim
+    scene = generate(name, 6000, seed=1, resolution=(320, 180))
+    assert not surface_crossing(scene).any()
+    base = render(scene, composite="transmit", peel_layers=4)
+    mask = droplet_mask(base.coverage)
+    for mode in MODES:
+        fr = render(scene, composite="transmit", peel_layers=4, culling=mode)
+        diff = np.abs(fr.image - base.image).max()
+        assert diff <= 1e-6 * max(1.0, float(base.image.max())), (mode, diff)
+        assert ssim(fr.image, base.image, mask)[1] >= 0.999
+        passes = fr.counts["culling_passes"]
+        assert passes[0]["culled"] > 0 and passes[0]["kept"] + passes[0]["culled"] == 6000
+        if mode == "cascade":
+            assert fr.counts["layers_used"] <= len(passes) <= fr.counts["layers_used"] + 1
+            assert all(p["kept"] <= p["input"] for p in passes)
+            assert passes[-1]["kept"] < passes[0]["kept"]
+
+
+def _visible_droplets(scene, size):
+    """Exact CPU visibility: a droplet is visible if at some pixel centre its sphere is hit
+    before any occluder (float64, every pixel of its screen bounds)."""
+    cam = scene.camera
+    w, h = size
+    P = cam.project(scene.droplets.centers)
+    f = 0.5 * h / np.tan(np.radians(cam.fov_y_deg) / 2)
+    scale = w / cam.resolution[0]
+    eye = np.asarray(cam.position, np.float64)
+    meshes = [o.mesh() for o in scene.occluders]
+    vis = np.zeros(scene.count, bool)
+    for i, (c, r) in enumerate(zip(scene.droplets.centers.astype(np.float64),
+                                   scene.droplets.radii.astype(np.float64))):
+        z = P[i, 2]
+        if z <= cam.near:
+            continue
+        rad = 3 + 2 * r * f / max(z - r, 1e-3)
+        cx, cy = P[i, 0] * scale, P[i, 1] * scale
+        xs = np.arange(max(0, int(cx - rad)), min(w, int(cx + rad) + 1))
+        ys = np.arange(max(0, int(cy - rad)), min(h, int(cy + rad) + 1))
+        if not len(xs) or not len(ys):
+            continue
+        gx, gy = np.meshgrid(xs + 0.5, ys + 0.5)
+        d = cam.pixel_rays(gx.ravel() / scale, gy.ravel() / scale)
+        oc = eye - c
+        b = d @ oc
+        disc = b * b - (oc @ oc - r * r)
+        hit = disc >= 0
+        if not hit.any():
+            continue
+        t = -b[hit] - np.sqrt(disc[hit])
+        occ = np.full(t.shape, np.inf)
+        for p, _, fc in meshes:
+            occ = np.minimum(occ, ray_mesh_t(eye, d[hit], p, fc))
+        vis[i] = bool((t < occ).any())
+    return vis
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_kept_set_is_a_superset_of_the_visible(mode):
+    scene = generate("tire-spray", 400, seed=3, resolution=(160, 90), params={"radius_mm": 12})
+    b = GLTessBackend()
+    b.prepare(scene, b.settings({"culling": mode, "composite": "transmit", "warmup": 0}))
+    b.render()
+    kept = b.culler.kept_ids(0)
+    size = b.size
+    b.close()
+    visible = np.flatnonzero(_visible_droplets(scene, size))
+    assert np.isin(visible, kept).all(), np.setdiff1d(visible, kept)[:10]
+    assert len(kept) < scene.count                   # and it does cull something
+    assert len(visible) > 50
+
+
+def test_surface_crossing_case_is_detected_and_does_not_pop():
+    """The paper's one-pixel test lets droplets that cross a surface pop; the footprint test
+    here keeps them (their nearest point is in front of the surface), so even this case
+    renders as without culling. The crossing droplets are counted."""
+    scene = generate("hard-cases", 60, seed=0, params={"case": "crossing"},
+                     resolution=(320, 180))
+    crossing = surface_crossing(scene)
+    assert crossing.sum() >= 50
+    base = render(scene, composite="transmit", peel_layers=4)
+    for mode in MODES:
+        fr = render(scene, composite="transmit", peel_layers=4, culling=mode)
+        assert np.abs(fr.image - base.image).max() <= 1e-6, mode
+        assert fr.counts["surface_crossing"] == int(crossing.sum())
+
+
+def test_small_px_culls_by_projected_size():
+    scene = generate("hard-cases", 500, seed=0, params={"case": "subpixel-far"},
+                     resolution=(320, 180))
+    fr = render(scene, culling="none", small_px=0.005)     # about the median radius here
+    p = fr.counts["culling_passes"][0]
+    assert 0 < p["culled"] < 500
+    fr2 = render(scene, culling="none", small_px=100)
+    assert fr2.counts["culling_passes"][0]["kept"] == 0 and fr2.counts["primitives"] == 0
