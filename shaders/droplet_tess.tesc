@@ -5,8 +5,8 @@
 layout(vertices = 1) out;
 in vec4 v_droplet[];
 flat in uint v_id[];
-out vec4 c_droplet[];
-flat out uint c_id[];
+patch out vec4 p_droplet;     // per-patch data: the droplet and its index
+patch out uint p_id;
 uniform float u_px_scale;     // pixels per unit tangent in the output image
 uniform float u_lod_px;       // allowed error, output pixels
 uniform int u_fixed_level;    // > 0: this level for every droplet (no LOD)
@@ -14,8 +14,8 @@ uniform vec4 u_frustum;       // tan half-angles x, y; near, far
 
 void main() {
     vec4 d = v_droplet[0];
-    c_droplet[gl_InvocationID] = d;
-    c_id[gl_InvocationID] = v_id[0];
+    p_droplet = d;
+    p_id = v_id[0];
     vec3 cv = (u_view * vec4(d.xyz, 1.0)).xyz;
     int L;
     if (outside_frustum(cv, d.w, u_frustum.x, u_frustum.y, u_frustum.z, u_frustum.w)) {

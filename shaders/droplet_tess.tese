@@ -4,14 +4,14 @@
 #include "camera.glsl"
 #include "lod.glsl"
 layout(quads, equal_spacing, ccw) in;
-in vec4 c_droplet[];
-flat in uint c_id[];
+patch in vec4 p_droplet;
+patch in uint p_id;
 out vec3 f_pos;
 flat out vec4 f_droplet;
 flat out uint f_id;
 
 void main() {
-    vec4 d = c_droplet[0];
+    vec4 d = p_droplet;
     vec3 z, x, y;
     float sin_max;
 #ifdef ORIENT_PAPER
@@ -31,6 +31,6 @@ void main() {
     vec3 world = d.xyz + d.w * (p.x * x + p.y * y + p.z * z);
     f_pos = world;
     f_droplet = d;
-    f_id = c_id[0];
+    f_id = p_id;
     gl_Position = u_proj * u_view * vec4(world, 1.0);
 }

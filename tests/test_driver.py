@@ -91,21 +91,23 @@ def test_run_writes_results_and_a_readable_report(tmp_path, need_mitsuba):
 def test_sweep_survives_a_crashing_backend(tmp_path):
     env = dict(os.environ, DROPBENCH_FAULT="gl-tess:abort")
     p = subprocess.run([sys.executable, "-m", "harness.cli", "--quiet", "sweep", "tire-spray",
-                        *TINY, "--no-gt", "--grid", "lod_px=0.5,2", "--results", str(tmp_path),
-                        "--name", "s"], capture_output=True, text=True, env=env)
+                        *TINY, "--no-gt", "--grid", "culling=none,cascade", "--backend", "gl-tess",
+                        "--backend", "gl-impostor", "--results", str(tmp_path), "--name", "s"],
+                       capture_output=True, text=True, env=env)
     assert p.returncode == 0, p.stderr
     sw = json.loads((tmp_path / "s" / "sweep.json").read_text())
     assert len(sw["points"]) == 2
     for pt in sw["points"]:
         e = pt["entries"]["gl-tess"]
         assert e["status"] == "failed" and "SIGABRT" in e["reason"]
-    text = check_report(tmp_path / "s" / "report.html", tmp_path / "s", expect_images=False)
+        assert pt["entries"]["gl-impostor"]["status"] == "ok"      # the sweep went on
+    text = check_report(tmp_path / "s" / "report.html", tmp_path / "s")
     assert "SIGABRT" in text
 
 
 def test_sweep_grid_runs_and_resumes_after_interrupt(tmp_path):
     args = [sys.executable, "-m", "harness.cli", "--quiet", "sweep", "tire-spray",
-            "--resolution", "96x54", "--no-gt", "--grid", "particles=200,400",
+            "--resolution", "96x54", "--no-gt", "--backend", "gl-tess", "--grid", "particles=200,400",
             "--grid", "lod_px=0.5,1,2", "--grid", "culling=none", "--results", str(tmp_path),
             "--name", "s"]
     proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)

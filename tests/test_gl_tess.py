@@ -176,3 +176,14 @@ def test_hard_case_images_finite(case, orientation):
     assert np.isfinite(fr.image).all()
     assert fr.image.min() >= 0
     assert fr.counts["layers_used"] >= 1
+
+
+def test_large_draws_match_the_exact_coverage():
+    """Mesa llvmpipe 22.3 corrupts a tessellated draw of more than 65535 vertices (seen here:
+    sliver triangles joining droplets); draws are split below that, on every driver."""
+    from backends.gl_impostor import GLImpostorBackend
+    scene = generate("tire-spray", 10000, 0, resolution=(320, 180))
+    exact = render(scene, backend=GLImpostorBackend).coverage.sum()
+    for mode in ("none", "cascade"):
+        fr = render(scene, fixed_level=8, culling=mode, composite="transmit")
+        assert abs(fr.coverage.sum() - exact) / exact < 0.05, (mode, fr.coverage.sum(), exact)

@@ -1,0 +1,35 @@
+"""The level of detail of shaders/lod.glsl, mirrored on the CPU in float64: used to size
+draw batches and by tests to check the GPU's primitive counts against the formula."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def levels(scene, lod_px=0.5, max_level=64):
+    """Tess level per droplet (0 = culled by the frustum test), and a mask of droplets whose
+    level sits within rounding of a step (float32 on the GPU may land on either side)."""
+    cam = scene.camera
+    v = cam.view_matrix()
+    c = scene.droplets.centers.astype(np.float64) @ v[:3, :3].T + v[:3, 3]
+    R = scene.droplets.radii.astype(np.float64)
+    z = -c[:, 2]
+    ty = math.tan(math.radians(cam.fov_y_deg) / 2)
+    tx = ty * cam.aspect
+    out = (z + R < cam.near) | (z - R > cam.far)
+    for sgn in (1, -1):
+        out |= (sgn * c[:, 0] - tx * z) / math.sqrt(1 + tx * tx) > R
+        out |= (sgn * c[:, 1] - ty * z) / math.sqrt(1 + ty * ty) > R
+    p = cam.projection_matrix()
+    w, h = cam.resolution
+    scale = 0.5 * max(p[0, 0] * w, p[1, 1] * h)
+    d_eff = np.where(z > 0, z * z / np.linalg.norm(c, axis=1), 0.0)
+    x = lod_px * d_eff / (R * scale)
+    a0 = 4 * np.arcsin(np.minimum(1.0, np.sqrt(0.5 * x)))
+    with np.errstate(divide="ignore"):
+        raw = 1 / np.tan(0.5 * a0)
+    L = np.where(a0 >= np.pi / 2, 1, np.where(a0 <= 0, max_level, np.ceil(raw - 1e-4)))
+    L = np.clip(L, 1, max_level).astype(int)
+    near_step = (a0 < np.pi / 2) & (a0 > 0) & (np.abs(raw - 1e-4 - np.round(raw - 1e-4)) < 1e-3)
+    return np.where(out, 0, L), near_step & ~out
