@@ -73,7 +73,22 @@ def evaluate(point_dir: Path, entries: dict, gt_entries: list) -> dict:
             output.write_npy(Path(e["dir"]) / "ssim_map.npy", smap.astype(np.float32))
     if mask is not None:
         output.write_npy(Path(point_dir) / "droplet_mask.npy", mask)
-    return {"noise_floor": floor, "mask_pixels": int(mask.sum()) if mask is not None else None}
+    return {"noise_floor": floor, "mask_pixels": int(mask.sum()) if mask is not None else None,
+            "error_split": error_split(entries, floor, mask)}
+
+
+def error_split(entries: dict, floor, mask):
+    """1 - droplet SSIM of: gl-tess vs gl-impostor (the tessellation: same shading, exact
+    geometry), gl-impostor vs GT (the shading model), GT seed vs seed (the GT's noise)."""
+    tess, imp = entries.get("gl-tess"), entries.get("gl-impostor")
+    if not (tess and imp and tess["status"] == imp["status"] == "ok"):
+        return None
+    _, t_vs_i, _ = metrics.ssim(_load_image(tess["dir"]), _load_image(imp["dir"]), mask)
+    model = (imp.get("metrics") or {}).get("ssim_droplets")
+    noise = (floor or {}).get("ssim_droplets")
+    one_minus = lambda x: None if x is None else 1.0 - x    # noqa: E731
+    return {"tessellation": one_minus(t_vs_i), "model": one_minus(model),
+            "noise": one_minus(noise)}
 
 
 def run_point(scene_spec: dict, settings: dict, point_dir: Path, gt: dict | None,
