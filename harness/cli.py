@@ -208,6 +208,24 @@ def cmd_sweep(a):
     return 0
 
 
+def cmd_numerics(a):
+    from . import numerics as nm
+    ev = nm.Evaluator()
+    try:
+        if getattr(a, "numerics_cmd", None) == "solve":
+            n, psi = nm.read_cases(a.input)
+            rows = nm.solve_cases(ev, n, psi)
+            nm.write_cases(a.output, rows)
+            _emit(a, {"output": str(a.output), "cases": len(rows), "device": ev.device},
+                  f"{len(rows)} cases solved on {ev.device} -> {a.output}")
+            return 0
+        rows = nm.accuracy_table(ev)
+        _emit(a, {"device": ev.device, "rows": rows}, nm.format_table(rows, ev.device))
+        return 0
+    finally:
+        ev.close()
+
+
 def cmd_compare(a):
     from . import compare
     res = compare.compare_paths(a.a, a.b)
@@ -279,6 +297,14 @@ def build_parser():
     sw.add_argument("--grid", action="append", metavar="KEY=V1,V2,...",
                     help="particles, seed, resolution or a backend setting")
     sw.set_defaults(fn=cmd_sweep)
+
+    nu = sub.add_parser("numerics", help="accuracy of the shading library's GLSL solver on "
+                        "this GL device against float64")
+    nus = nu.add_subparsers(dest="numerics_cmd")
+    so = nus.add_parser("solve", help="entry paths of refracted sunlight for your cases")
+    so.add_argument("--input", required=True, help="CSV with columns n,psi_deg")
+    so.add_argument("--output", required=True, help="CSV to write")
+    nu.set_defaults(fn=cmd_numerics)
 
     c = sub.add_parser("compare", help="two images (.npy/.png) or two result folders")
     c.add_argument("a")

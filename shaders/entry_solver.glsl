@@ -20,29 +20,31 @@ struct EntryPaths {
     int iterations;   // the most any root took
 };
 
-float entry_g(float a, float n) { return 2.0 * asin(sin(a) / n) - a; }
+// The residual, without asin (GL implementations approximate asin coarsely: llvmpipe's is
+// off by ~3e-4 relative, and worse near 0, where the back-pole roots live): g(alpha) = y
+// <=> sin(alpha) = n sin((alpha + y) / 2), since (alpha + y)/2 = beta stays in [0, pi/2).
+// Its sign is the opposite of g - y's while (alpha + y)/2 < pi/2, i.e. for |y| < pi/2 (and
+// no path exists beyond: |g| < pi/2), so the monotone pieces of g bracket it too.
+float entry_h(float a, float n, float y) { return n * sin(0.5 * (a + y)) - sin(a); }
+float entry_dh(float a, float n, float y) { return 0.5 * n * cos(0.5 * (a + y)) - cos(a); }
 
-float entry_dg(float a, float n) {
-    float s = sin(a);
-    return 2.0 * cos(a) / sqrt(n * n - s * s) - 1.0;
-}
-
-// Root of g(a) - y on [lo, hi] where g - y changes sign (or vanishes at an end).
-float entry_root(float lo, float hi, float glo, float ghi, float y, float n, inout int iters) {
-    float flo = glo - y, fhi = ghi - y;
+// Root of h on [lo, hi] where h changes sign (or vanishes at an end).
+float entry_root(float lo, float hi, float flo, float fhi, float y, float n, inout int iters) {
     if (flo == 0.0) return lo;
     if (fhi == 0.0) return hi;
     float a = lo + (hi - lo) * clamp(flo / (flo - fhi), 0.0, 1.0);   // regula falsi start
     int it = 0;
     for (; it < ENTRY_MAX_ITER; ++it) {
-        float f = entry_g(a, n) - y;
+        float f = entry_h(a, n, y);
         if (f == 0.0) break;
         if ((f < 0.0) == (flo < 0.0)) { lo = a; flo = f; } else { hi = a; fhi = f; }
-        float d = entry_dg(a, n);
+        float d = entry_dh(a, n, y);
         float na = a - f / d;
         bool newton_ok = d != 0.0 && na > lo && na < hi;
         na = newton_ok ? na : 0.5 * (lo + hi);
-        if (abs(na - a) <= 1e-7 * max(a, 1e-3) || hi - lo <= 2e-7 * max(hi, 1e-3)) {
+        // converged: the step is below ~2 ulps of alpha (relative, so tiny roots near the
+        // back pole keep their digits), or the bracket is that narrow
+        if (abs(na - a) <= 2.5e-7 * abs(a) + 1e-37 || hi - lo <= 2.5e-7 * hi + 1e-37) {
             a = na; ++it; break;
         }
         a = na;
@@ -61,17 +63,20 @@ EntryPaths entry_paths(float n, float psi) {
     p.alpha[0] = p.alpha[1] = p.alpha[2] = 0.0;
     p.side[0] = p.side[1] = p.side[2] = 0.0;
     const float HALF_PI = 1.57079632679;
-    float a_c = n < 2.0 ? acos(sqrt((n * n - 1.0) / 3.0)) : HALF_PI;
-    float g0 = 0.0, gc = entry_g(a_c, n), g1 = entry_g(HALF_PI, n);
+    // the extremum of g: tan^2(alpha_c) = (4 - n^2) / (n^2 - 1), by atan (accurate) not acos
+    float a_c = n < 2.0 ? atan(sqrt(4.0 - n * n), sqrt(n * n - 1.0)) : HALF_PI;
     // pieces [0, a_c] and [a_c, pi/2]; targets +psi (s=+1) then -psi (s=-1; skip at psi = 0)
     for (int k = 0; k < 2; ++k) {
         float y = k == 0 ? psi : -psi;
         float s = k == 0 ? 1.0 : -1.0;
         if (k == 1 && psi == 0.0) break;
-        if (min(g0, gc) <= y && y <= max(g0, gc))
-            entry_push(p, entry_root(0.0, a_c, g0, gc, y, n, p.iterations), s);
-        if (a_c < HALF_PI && min(gc, g1) <= y && y <= max(gc, g1) && y != gc)
-            entry_push(p, entry_root(a_c, HALF_PI, gc, g1, y, n, p.iterations), s);
+        // |g| < pi/2 always; and only for |y| < pi/2 does h keep the sign of y - g
+        if (abs(y) >= HALF_PI) continue;
+        float h0 = entry_h(0.0, n, y), hc = entry_h(a_c, n, y), h1 = entry_h(HALF_PI, n, y);
+        if (h0 * hc <= 0.0)
+            entry_push(p, entry_root(0.0, a_c, h0, hc, y, n, p.iterations), s);
+        if (a_c < HALF_PI && hc * h1 <= 0.0 && hc != 0.0)
+            entry_push(p, entry_root(a_c, HALF_PI, hc, h1, y, n, p.iterations), s);
     }
     // sort by alpha (at most 3 entries)
     for (int i = 0; i < 2; ++i)

@@ -10,7 +10,10 @@
 float lod_alpha0(float R, float d_eff, float px_scale, float dp) {
     if (d_eff <= 0.0) return 0.0;             // at or behind the eye plane: full detail
     float x = dp * d_eff / (R * px_scale);
-    return 4.0 * asin(min(1.0, sqrt(0.5 * x)));
+    // 4 asin(s) written as 4 atan(s, sqrt(1 - s^2)): GL implementations approximate asin
+    // coarsely (llvmpipe: ~3e-4 relative, measured), atan well
+    float h = min(0.5 * x, 1.0);
+    return 4.0 * atan(sqrt(h), sqrt(1.0 - h));
 }
 
 // Quad tess level L for the paper's mapping: its widest rim sector is 2 atan(1/L), so

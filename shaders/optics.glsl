@@ -9,7 +9,8 @@
 // loses every digit at grazing incidence.
 float fresnel_T(float cos_o, float eta) {
     float ci = clamp(cos_o, 0.0, 1.0);
-    float ct = sqrt(max(eta * eta - 1.0 + ci * ci, 0.0)) / eta;   // cosine inside
+    // cosine inside; (eta - 1)(eta + 1), not eta^2 - 1, keeps digits for eta near 1
+    float ct = sqrt(max((eta - 1.0) * (eta + 1.0) + ci * ci, 0.0)) / eta;
     float a = ci + eta * ct, b = eta * ci + ct;
     float k = 4.0 * eta * ci * ct;
     return 0.5 * (k / (a * a) + k / (b * b));
@@ -18,7 +19,7 @@ float fresnel_T(float cos_o, float eta) {
 // Reflectance, computed directly too: R_s = ((ci - eta ct)/(ci + eta ct))^2 etc.
 float fresnel_R(float cos_o, float eta) {
     float ci = clamp(cos_o, 0.0, 1.0);
-    float ct = sqrt(max(eta * eta - 1.0 + ci * ci, 0.0)) / eta;
+    float ct = sqrt(max((eta - 1.0) * (eta + 1.0) + ci * ci, 0.0)) / eta;
     float rs = (ci - eta * ct) / (ci + eta * ct);
     float rp = (eta * ci - ct) / (eta * ci + ct);
     return 0.5 * (rs * rs + rp * rp);

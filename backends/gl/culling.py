@@ -109,6 +109,10 @@ class Culler:
 
     def kept_ids(self, k: int) -> np.ndarray:
         """Indices of the droplets pass k kept (for tests; reads the GPU buffers)."""
+        with self.ctx:
+            return self._kept_ids(k)
+
+    def _kept_ids(self, k: int) -> np.ndarray:
         n = int(np.frombuffer(self.cmds[k].read(4), np.uint32)[0])
         buf = self.kept[0 if self.later is None else k % 2]
         rec = np.frombuffer(buf.read(n * STRIDE), np.uint32).reshape(n, 5) if n else \

@@ -135,6 +135,10 @@ class GLDropletBackend(Backend):
 
     # -- one frame ------------------------------------------------------------------------
     def render(self) -> Frame:
+        with self.ctx:                   # current again, whatever context was made since
+            return self._render()
+
+    def _render(self) -> Frame:
         import moderngl
         ctx, s = self.ctx, self.s
         n = self.scene.count
