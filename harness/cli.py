@@ -226,6 +226,28 @@ def cmd_numerics(a):
         ev.close()
 
 
+def cmd_bench(a):
+    from . import bench
+    try:
+        summary, status = bench.bench(a.save_baseline, a.compare, a.threshold, a.alpha,
+                                      a.rounds, a.warmup, a.k, a.heavy, Path(a.results))
+    except RuntimeError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 3
+    text = [f"saved {summary['run']} ({summary['device']['cpu']}; {summary['device']['gl']})"]
+    if "rows" in summary:
+        cr = summary.get("control_ratio")
+        text.append(f"control (fixed CPU work) ratio new/base: {cr:.3f}" if cr else
+                    "no control benchmark in both runs: ratios are not normalised")
+        text.append(bench.format_rows(summary["rows"]))
+        text.append("REGRESSION found" if status else "no regression (threshold "
+                    f"{summary['threshold']:.0%}, Mann-Whitney p < {summary['alpha']})")
+    if summary.get("baseline"):
+        text.append(f"baseline for this device: {summary['baseline']}")
+    _emit(a, summary, "\n".join(text))
+    return status
+
+
 def cmd_compare(a):
     from . import compare
     res = compare.compare_paths(a.a, a.b)
@@ -305,6 +327,20 @@ def build_parser():
     so.add_argument("--input", required=True, help="CSV with columns n,psi_deg")
     so.add_argument("--output", required=True, help="CSV to write")
     nu.set_defaults(fn=cmd_numerics)
+
+    bp = sub.add_parser("bench", help="regression benchmarks against this device's baseline")
+    bp.add_argument("--save-baseline", action="store_true", help="make this run the baseline")
+    bp.add_argument("--compare", action="store_true", help="compare with the baseline; exit "
+                    "1 on a regression")
+    bp.add_argument("--threshold", type=float, default=0.2,
+                    help="slowdown beyond which a significant change is a regression")
+    bp.add_argument("--alpha", type=float, default=0.01, help="Mann-Whitney significance")
+    bp.add_argument("--rounds", type=int, default=9)
+    bp.add_argument("--warmup", type=int, default=2)
+    bp.add_argument("-k", help="pytest -k selection of benchmarks")
+    bp.add_argument("--heavy", action="store_true", help="include the 10^6-droplet runs")
+    bp.add_argument("--results", default="results/bench")
+    bp.set_defaults(fn=cmd_bench)
 
     c = sub.add_parser("compare", help="two images (.npy/.png) or two result folders")
     c.add_argument("a")

@@ -1,0 +1,91 @@
+"""Regression benchmarks: backend x scene x size x culling, pedantic, GL/Dr.Jit work finished
+inside the timed target (render() returns only once the image is read back). Each record
+carries droplets/s, primitives, kept/culled and the device string, and the droplet-region
+SSIM against a cached ground truth when one exists, so speed and accuracy regress together.
+10^4 and 10^5 are marked slow, 10^6 heavy; `dropbench bench` runs them with real rounds."""
+import time
+
+import numpy as np
+import pytest
+
+from backends.base import load_backend
+from scenes.generators import generate
+from tests.benchmarks.conftest import ROUNDS, SEEDED, WARMUP
+
+SIZES = [pytest.param(1000, id="1e3"), pytest.param(10_000, id="1e4", marks=pytest.mark.slow),
+         pytest.param(100_000, id="1e5", marks=pytest.mark.slow),
+         pytest.param(1_000_000, id="1e6", marks=pytest.mark.heavy)]
+
+
+def _gt_ssim(scene, image):
+    """Droplet SSIM against a cached GT of this scene (run/sweep defaults), if one exists."""
+    from harness import gt_cache, metrics
+    from backends.mitsuba_gt import MitsubaBackend
+    try:
+        b = MitsubaBackend()
+        st = b.settings({"spp": 64, "seed": 0})
+        hit = gt_cache.lookup(gt_cache.key(scene, "mitsuba", st, b.cache_identity(st)))
+    except Exception:                    # no Mitsuba here: speed only
+        return None
+    if hit is None:
+        return None
+    ref = np.load(hit / "image.npy")
+    cov = np.load(hit / "coverage.npy") if (hit / "coverage.npy").exists() else None
+    mask = metrics.droplet_mask(cov) if cov is not None else None
+    return metrics.ssim(image, ref, mask)[1]
+
+
+def _bench(benchmark, backend, scene, settings):
+    b = load_backend(backend)()
+    st = b.settings({**settings, "warmup": 0, "frames": 1})
+    if SEEDED == "no-culling" and st.get("culling") == "cascade":
+        st["culling"] = "none"                   # the planted regression
+    b.prepare(scene, st)
+    frames = []
+    try:
+        benchmark.pedantic(lambda: frames.append(b.render()), rounds=ROUNDS,
+                           warmup_rounds=WARMUP, iterations=1)
+    finally:
+        b.close()
+    fr = frames[-1]
+    med = benchmark.stats.stats.median if benchmark.stats else None
+    passes = fr.counts.get("culling_passes", [])
+    benchmark.extra_info.update(
+        droplets=scene.count, device=fr.device, primitives=fr.counts.get("primitives"),
+        kept=[p["kept"] for p in passes], culled=[p["culled"] for p in passes],
+        droplets_per_s=scene.count / med if med else None,
+        ssim_droplets=_gt_ssim(scene, fr.image))
+    assert np.isfinite(fr.image).all()
+
+
+@pytest.mark.gl
+@pytest.mark.usefixtures("need_gl")
+@pytest.mark.parametrize("culling", ["none", "cascade"])
+@pytest.mark.parametrize("size", SIZES)
+@pytest.mark.parametrize("scene_name", ["tire-spray", "cloud"])
+@pytest.mark.parametrize("backend", ["gl-tess", "gl-impostor"])
+def test_gl(benchmark, backend, scene_name, size, culling):
+    scene = generate(scene_name, size, 0)
+    _bench(benchmark, backend, scene, {"culling": culling, "composite": "transmit",
+                                       "peel_layers": 4})
+
+
+@pytest.mark.mitsuba
+@pytest.mark.usefixtures("need_mitsuba")
+@pytest.mark.parametrize("size", SIZES[:2])
+def test_mitsuba(benchmark, size):
+    scene = generate("tire-spray", size, 0, resolution=(320, 180))
+    _bench(benchmark, "mitsuba", scene, {"spp": 4, "coverage_spp": 0})
+
+
+def test_control(benchmark):
+    """Fixed CPU work: the yardstick that tells a slower machine from slower code."""
+    a = np.random.default_rng(0).random((256, 256))
+
+    def work():
+        x = a
+        for _ in range(20):
+            x = np.tanh(x @ a / 256.0)
+        return x
+    benchmark.pedantic(work, rounds=max(ROUNDS, 1), warmup_rounds=WARMUP, iterations=1)
+    benchmark.extra_info.update(control=True, when=time.time())
