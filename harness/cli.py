@@ -7,6 +7,8 @@ import sys
 from datetime import datetime, timezone
 from pathlib import Path
 
+import numpy as np
+
 from scenes import InputError
 
 RESULTS = Path("results")
@@ -248,6 +250,45 @@ def cmd_bench(a):
     return status
 
 
+def cmd_gt(a):
+    """A converging ground truth: shards until the noise floor target or the budget."""
+    from . import converge, output
+    from .metrics import tonemap
+    scene = _scene(a)
+    spec = _scene_spec(a, scene)
+    gt = {"max_depth": 32, **_settings(a.gt_set)}
+    out = Path(a.results) / (a.name or f"gt-{scene.name.replace(':', '_')}-{scene.count}")
+    client = converge.local_client(a.workers, a.scheduler) if (a.workers or a.scheduler) \
+        else None
+
+    def progress(h):
+        if not (a.quiet or a.json):
+            print(f"  {h['spp']:6d} spp  {h['seconds']:7.1f} s  noise floor SSIM "
+                  f"{_num(h['ssim'])} frame, {_num(h['ssim_droplets'])} droplets",
+                  file=sys.stderr)
+    try:
+        r = converge.converge(spec, gt, out / "shards", a.target, a.shard_spp, a.max_spp,
+                              a.time_budget, a.estimator, client, progress=progress)
+    finally:
+        if client is not None:
+            client.close()
+    output.write_npy(out / "mean.npy", r["mean"].astype(np.float32))
+    output.write_npy(out / "variance.npy", r["variance"].astype(np.float32))
+    output.write_png(out / "mean.png", tonemap(r["mean"]))
+    if r["median_of_means"] is not None:
+        output.write_npy(out / "median_of_means.npy", r["median_of_means"].astype(np.float32))
+        output.write_png(out / "median_of_means.png", tonemap(r["median_of_means"]))
+    summary = {k: v for k, v in r.items() if k not in ("mean", "variance", "median_of_means",
+                                                       "mask")}
+    summary["scene"] = scene.id
+    output.write_json(out / "convergence.json", summary)
+    state = "converged" if r["converged"] else "NOT converged (budget ran out)"
+    _emit(a, summary, f"{state}: {r['spp']} spp in {r['seconds']:.1f} s, noise floor "
+          f"{_num((r['floor'] or {}).get('ssim_droplets'))} (target {a.target}, estimator "
+          f"{a.estimator}) -> {out}")
+    return 0 if r["converged"] else 1
+
+
 def cmd_compare(a):
     from . import compare
     res = compare.compare_paths(a.a, a.b)
@@ -341,6 +382,23 @@ def build_parser():
     bp.add_argument("--heavy", action="store_true", help="include the 10^6-droplet runs")
     bp.add_argument("--results", default="results/bench")
     bp.set_defaults(fn=cmd_bench)
+
+    g = sub.add_parser("gt", help="a ground truth rendered in shards until it converges")
+    _scene_args(g)
+    g.add_argument("--target", type=float, default=0.98, help="droplet-region noise-floor "
+                   "SSIM to reach (between the estimates of two halves of the shards)")
+    g.add_argument("--estimator", choices=("mean", "mom"), default="mean",
+                   help="plain mean, or median-of-means (biased, firefly-robust)")
+    g.add_argument("--shard-spp", type=int, default=16)
+    g.add_argument("--max-spp", type=int, default=4096)
+    g.add_argument("--time-budget", type=float, default=3600, help="seconds")
+    g.add_argument("--workers", type=int, help="dask LocalCluster workers (default: none, "
+                   "shards run one after another here)")
+    g.add_argument("--scheduler", help="an existing dask scheduler, tcp://HOST:PORT")
+    g.add_argument("--gt-set", action="append", metavar="KEY=VALUE")
+    g.add_argument("--results", default=str(RESULTS))
+    g.add_argument("--name")
+    g.set_defaults(fn=cmd_gt)
 
     c = sub.add_parser("compare", help="two images (.npy/.png) or two result folders")
     c.add_argument("a")

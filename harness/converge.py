@@ -1,0 +1,177 @@
+"""A ground truth that converges. A GT render is S independent shards (k spp each, seeds
+base, base+1, ...), each an ordinary cached mitsuba render, so more samples can be added
+later without redoing the old ones and whichever worker made a shard, it lands in the same
+cache. Shards combine into the mean, a per-pixel variance of that mean (from the shard
+spread), and a median-of-means (biased but consistent; robust to fireflies, labelled as
+such). Rendering stops when the noise floor -- droplet-region SSIM between the estimates of
+the even and the odd shards -- reaches the target, or the sample or time budget runs out.
+
+Shards run as tasks on dask.distributed: a LocalCluster sized to the machine by default, or
+an existing scheduler; a lost worker's shard is retried (each task runs the render in its own
+worker process, harness.isolate). Workers pick their Mitsuba variant themselves ('auto':
+cuda_ad_rgb where a GPU is)."""
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from . import isolate, metrics
+
+
+def shard_job(scene_spec: dict, gt: dict, seed: int, spp: int, out_root: Path,
+              coverage: bool = False) -> dict:
+    settings = {**{k: v for k, v in gt.items() if k not in ("seeds",)}, "spp": spp,
+                "seed": seed}
+    if not coverage:
+        settings["coverage_spp"] = 0          # one shard renders the droplet mask
+    return {**scene_spec, "backend": "mitsuba", "settings": settings,
+            "out": str(Path(out_root) / f"shard-{seed}")}
+
+
+def _run(job, timeout_s):
+    r = isolate.run_isolated(job, timeout_s)
+    if r["status"] != "ok":
+        raise RuntimeError(f"shard {job['settings']['seed']} failed: {r.get('reason')}")
+    return job["out"]
+
+
+def run_shards(jobs, client=None, timeout_s=3600, progress=None) -> list[str]:
+    """Run shard jobs locally (client None) or as dask tasks; returns their folders, in the
+    order of `jobs`."""
+    if client is None:
+        out = []
+        for j in jobs:
+            out.append(_run(j, timeout_s))
+            if progress:
+                progress(len(out), len(jobs))
+        return out
+    from distributed import as_completed
+    futs = [client.submit(_run, j, timeout_s, key=f"shard-{j['settings']['seed']}-"
+                          f"{abs(hash(j['out']))}", retries=3, pure=False) for j in jobs]
+    done = 0
+    for _ in as_completed(futs):
+        done += 1
+        if progress:
+            progress(done, len(jobs))
+    return [f.result() for f in futs]
+
+
+def load(dirs) -> np.ndarray:
+    return np.stack([np.load(Path(d) / "image.npy").astype(np.float64) for d in dirs])
+
+
+def mean_and_variance(shards: np.ndarray):
+    """Mean image and the per-pixel variance of that mean (shard spread / S)."""
+    s = len(shards)
+    m = shards.mean(axis=0)
+    v = shards.var(axis=0, ddof=1) / s if s > 1 else np.full_like(m, np.inf)
+    return m, v
+
+
+def median_of_means(shards: np.ndarray, groups: int | None = None) -> np.ndarray:
+    """Split the shards into `groups` groups (default ~sqrt S, at least 3), average each,
+    take the per-pixel median: a firefly in one shard moves one group mean only."""
+    s = len(shards)
+    g = groups or max(3, int(round(math.sqrt(s))))
+    g = min(g, s)
+    parts = np.array_split(shards, g)
+    return np.median(np.stack([p.mean(axis=0) for p in parts]), axis=0)
+
+
+def estimate(shards, kind="mean"):
+    return mean_and_variance(shards)[0] if kind == "mean" else median_of_means(shards)
+
+
+def noise_floor(shards: np.ndarray, mask=None, kind="mean") -> dict:
+    """The metric between the estimates of two independent halves (even / odd shards)."""
+    if len(shards) < (2 if kind == "mean" else 6):     # median-of-means: 3 groups a half
+        return {"ssim": None, "ssim_droplets": None}
+    a, b = estimate(shards[0::2], kind), estimate(shards[1::2], kind)
+    full, region, _ = metrics.ssim(a, b, mask)
+    return {"ssim": full, "ssim_droplets": region}
+
+
+def standard_error(shards, mask):
+    """Standard error of the droplet-region mean radiance, relative to that mean."""
+    m = shards.mean(axis=0)
+    sel = mask if mask is not None and mask.any() else np.ones(m.shape[:2], bool)
+    per_shard = shards[:, sel].mean(axis=(1, 2))
+    return float(per_shard.std(ddof=1) / math.sqrt(len(shards)) / max(m[sel].mean(), 1e-30))
+
+
+def z_test(m1, v1, m2, v2, alpha=0.01, dof=None) -> dict:
+    """Do two GT renders agree statistically? Per-pixel z = (m1 - m2) / sqrt(v1 + v2) on
+    every channel, against a Sidak-corrected two-sided threshold for all the tests. With
+    variances estimated from S shards pass dof = S - 1: the statistic is then Student-t
+    (heavy tailed at few shards), not normal."""
+    from scipy.stats import norm, t as student
+    var = v1 + v2
+    ok = var > 0
+    z = np.zeros_like(m1)
+    z[ok] = (m1[ok] - m2[ok]) / np.sqrt(var[ok])
+    n = int(ok.sum())
+    a_each = 1 - (1 - alpha) ** (1 / max(n, 1))
+    z_crit = float(norm.isf(a_each / 2) if dof is None else student.isf(a_each / 2, dof))
+    worst = float(np.abs(z).max()) if n else 0.0
+    return {"passed": worst <= z_crit, "z_max": worst, "z_crit": z_crit, "tests": n,
+            "failed_pixels": int((np.abs(z) > z_crit).any(axis=-1).sum())}
+
+
+def converge(scene_spec, gt: dict, out_root: Path, target=0.98, shard_spp=16, max_spp=4096,
+             time_budget_s=3600.0, estimator="mean", client=None, batch=None, progress=None,
+             timeout_s=3600, base_seed=1000):
+    """Add shards (in batches: one per worker, doubling) until the droplet-region noise floor
+    of `estimator` reaches `target`, or max_spp / time_budget_s runs out."""
+    t0 = time.perf_counter()
+    dirs, mask, history = [], None, []
+    n_next = batch or 4
+    reached = False
+    while True:
+        have = len(dirs)
+        want = min(n_next, max_spp // shard_spp - have)
+        if want <= 0:
+            break
+        jobs = [shard_job(scene_spec, gt, base_seed + have + i, shard_spp, out_root,
+                          coverage=have + i == 0) for i in range(want)]
+        dirs += run_shards(jobs, client, timeout_s)
+        if mask is None:
+            cov = Path(dirs[0]) / "coverage.npy"
+            mask = metrics.droplet_mask(np.load(cov)) if cov.exists() else None
+        shards = load(dirs)
+        fl = noise_floor(shards, mask, estimator)
+        history.append({"spp": len(dirs) * shard_spp, "seconds": time.perf_counter() - t0,
+                        **fl})
+        if progress:
+            progress(history[-1])
+        f = fl["ssim_droplets"] if fl["ssim_droplets"] is not None else fl["ssim"]
+        if f is not None and f >= target:
+            reached = True
+            break
+        if time.perf_counter() - t0 > time_budget_s:
+            break
+        n_next = len(dirs)                     # double the samples each round
+    shards = load(dirs)
+    m, v = mean_and_variance(shards)
+    return {"converged": reached, "target": target, "estimator": estimator,
+            "spp": len(dirs) * shard_spp, "shards": len(dirs), "shard_spp": shard_spp,
+            "seconds": time.perf_counter() - t0, "history": history,
+            "floor": history[-1] if history else None, "mean": m, "variance": v,
+            "median_of_means": median_of_means(shards) if len(shards) >= 3 else None,
+            "standard_error": standard_error(shards, mask) if len(shards) > 1 else None,
+            "mask": mask, "dirs": dirs}
+
+
+def local_client(workers: int | None = None, scheduler: str | None = None):
+    """A dask client: an existing scheduler, or a LocalCluster with one single-threaded
+    worker per core (each shard renders in its own process anyway)."""
+    from distributed import Client, LocalCluster
+    import os
+    if scheduler:
+        return Client(scheduler)
+    n = workers or os.cpu_count() or 1
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                           dashboard_address=None)
+    return Client(cluster)
