@@ -89,3 +89,13 @@ def test_control(benchmark):
         return x
     benchmark.pedantic(work, rounds=max(ROUNDS, 1), warmup_rounds=WARMUP, iterations=1)
     benchmark.extra_info.update(control=True, when=time.time())
+
+
+@pytest.mark.parametrize("size", [pytest.param(1000, id="1e3"),
+                                  pytest.param(1_000_000, id="1e6", marks=pytest.mark.slow)])
+@pytest.mark.parametrize("name", ["tire-spray", "rain", "cloud"])
+def test_generate(benchmark, name, size):
+    """Scene generation (the target: 10^6 droplets well under a second)."""
+    s = benchmark.pedantic(lambda: generate(name, size, 0), rounds=max(ROUNDS, 1),
+                           warmup_rounds=WARMUP, iterations=1)
+    assert s.count == size
