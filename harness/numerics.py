@@ -67,7 +67,8 @@ def ref_fresnel(ci, eta):
     rs = (ci - eta * ct) / (ci + eta * ct)
     rp = (eta * ci - ct) / (eta * ci + ct)
     ts, tp = 2 * ci / (ci + eta * ct), 2 * ci / (eta * ci + ct)
-    T = np.where(ci > 0, 0.5 * eta * ct / np.maximum(ci, 1e-300) * (ts * ts + tp * tp), 0.0)
+    k = np.divide(eta * ct, ci, out=np.zeros_like(ci), where=ci > 0)   # beam-width ratio
+    T = 0.5 * k * (ts * ts + tp * tp)
     return T, 0.5 * (rs * rs + rp * rp)
 
 

@@ -87,9 +87,9 @@ def _table(rows, varying) -> str:
         pt = r["point"]
         n = pt.get("scene", {}).get("particles")
         if r["status"] != "ok":
-            body.append(f"<tr><td class=l>{E(r['backend'])}</td><td class=l colspan=13 "
-                        f"class=bad><span class=bad>{E(r['status'])}: "
-                        f"{E(r['entry'].get('reason', ''))}</span></td></tr>")
+            body.append(f"<tr><td class=l>{E(r['backend'])}</td><td class=\"l bad\" "
+                        f"colspan=13>{E(r['status'])}: {E(r['entry'].get('reason', ''))}"
+                        "</td></tr>")
             continue
         fl = r["floor"].get("ssim_droplets")
         below = fl is not None and r["ssim_d"] is not None and r["ssim_d"] >= fl

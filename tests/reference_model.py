@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from harness.numerics import ref_entry, ref_fresnel
 from scenes import environment as envmod
 
 
@@ -18,55 +19,11 @@ def _dot(a, b):
 
 
 def fresnel(ci, eta):
-    """(T, R) unpolarized for outside cosine ci, computed from the amplitude coefficients."""
-    ci = np.clip(ci, 0, 1)
-    st = np.sqrt(1 - ci * ci) / eta
-    ct = np.sqrt(1 - st * st)
-    rs = (ci - eta * ct) / (ci + eta * ct)
-    rp = (eta * ci - ct) / (eta * ci + ct)
-    ts = 2 * ci / (ci + eta * ct)
-    tp = 2 * ci / (eta * ci + ct)
-    k = eta * ct / np.maximum(ci, 1e-300)          # flux ratio of the transmitted beam
-    T = np.where(ci > 0, 0.5 * k * (ts * ts + tp * tp), 0.0)
-    return T, 0.5 * (rs * rs + rp * rp)
+    return ref_fresnel(ci, eta)
 
 
-def g(alpha, n):
-    return 2 * np.arcsin(np.sin(alpha) / n) - alpha
-
-
-def entry_paths(n, psi, iters=200):
-    """All alpha in [0, pi/2] with g(alpha) = +psi (side +1) or -psi (side -1), by bisection on
-    each monotone piece. psi: (M,). Returns alpha (M,3) NaN-padded sorted, side (M,3), count."""
-    psi = np.asarray(psi, np.float64)
-    a_c = np.arccos(np.sqrt((n * n - 1) / 3)) if n < 2 else np.pi / 2
-    pieces = [(0.0, a_c)] + ([(a_c, np.pi / 2)] if a_c < np.pi / 2 else [])
-    roots, sides = [], []
-    for s, y in ((1.0, psi), (-1.0, -psi)):
-        for lo0, hi0 in pieces:
-            glo, ghi = g(lo0, n), g(hi0, n)
-            ok = (np.minimum(glo, ghi) <= y) & (y <= np.maximum(glo, ghi))
-            if s < 0:
-                ok &= psi > 0
-            if lo0 > 0:
-                ok &= y != glo                  # the caustic root belongs to the first piece
-            lo = np.full_like(psi, lo0)
-            hi = np.full_like(psi, hi0)
-            inc = ghi > glo
-            for _ in range(iters):
-                mid = 0.5 * (lo + hi)
-                below = (g(mid, n) < y) == inc
-                lo = np.where(below, mid, lo)
-                hi = np.where(below, hi, mid)
-            roots.append(np.where(ok, 0.5 * (lo + hi), np.nan))
-            sides.append(np.where(ok, s, np.nan))
-    pad = [np.full_like(psi, np.nan)] * max(0, 3 - len(roots))
-    a = np.stack(roots + pad, 1)
-    sd = np.stack(sides + pad, 1)
-    order = np.argsort(np.where(np.isnan(a), np.inf, a), axis=1)
-    a = np.take_along_axis(a, order, 1)[:, :3]
-    sd = np.take_along_axis(sd, order, 1)[:, :3]
-    return a, sd, np.sum(~np.isnan(a), axis=1)
+def entry_paths(n, psi):
+    return ref_entry(n, psi)
 
 
 def refract_in(d, n, eta):
