@@ -15,7 +15,7 @@ import tomli_w
 
 from .errors import InputError
 from .generators import GENERATORS, generate
-from .model import (OCCLUDER_TYPES, Camera, Checker, Droplets, Environment, Material, Scene,
+from .model import (OCCLUDER_TYPES, Camera, Droplets, Environment, Material, Scene,
                     Sun)
 
 _PARTS = {"camera": Camera, "sun": Sun, "environment": Environment, "material": Material}
