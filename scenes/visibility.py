@@ -44,9 +44,13 @@ def surface_crossing(scene: Scene) -> np.ndarray:
     for occ in scene.occluders:
         p, _, f = occ.mesh()
         tri = p.astype(np.float64)[f]
-        for s in range(0, len(c), 4096):
-            d = _point_triangle_distance(c[s:s + 4096], tri)
-            out[s:s + 4096] |= d.min(axis=1) < r[s:s + 4096]
+        lo, hi = tri.min(axis=(0, 1)), tri.max(axis=(0, 1))
+        # only droplets within reach of the mesh's bounding box need the exact test
+        near = np.flatnonzero(np.all((c > lo - r[:, None]) & (c < hi + r[:, None]), axis=1))
+        for s in range(0, len(near), 4096):
+            idx = near[s:s + 4096]
+            d = _point_triangle_distance(c[idx], tri)
+            out[idx] |= d.min(axis=1) < r[idx]
     return out
 
 

@@ -85,7 +85,9 @@ class GLDropletBackend(Backend):
         for p in self.progs:
             set_uniforms(p, uni)
         from scenes.visibility import surface_crossing
-        self.crossing = int(surface_crossing(scene).sum()) if scene.occluders else 0
+        # the case the paper's culling lets pop: counted where culling is on
+        culls = settings["culling"] != "none"
+        self.crossing = int(surface_crossing(scene).sum()) if scene.occluders and culls else 0
         self.culler = None
         if settings["culling"] != "none" or settings["small_px"] > 0:
             self.culler = Culler(ctx, settings["culling"], settings["small_px"] * ss,
