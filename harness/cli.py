@@ -118,9 +118,10 @@ def cmd_run(a):
     from . import output, report, runs
     scene = _scene(a)
     classes = runs.backend_classes(a.backend)
-    avail = {n: c for n, c in classes.items() if n != runs.GT and c.available()[0]}
-    unavailable = {n: c.available()[1] for n, c in classes.items()
-                   if n != runs.GT and n not in avail}
+    # each probe opens a context or starts a JIT: ask every backend once
+    probes = {n: c.available() for n, c in classes.items() if n != runs.GT}
+    avail = {n: classes[n] for n, (ok, _) in probes.items() if ok}
+    unavailable = {n: why for n, (ok, why) in probes.items() if not ok}
     settings = runs.split_settings(_settings(a.set), avail)
     gt = _gt_settings(a)
     if gt is not None:

@@ -10,6 +10,7 @@ import math
 
 import numpy as np
 
+import shaders
 from . import program, set_uniforms
 
 MODES = ("none", "occlusion", "cascade", "occlusion-hiz")
@@ -54,7 +55,7 @@ class Culler:
             self.hiz.build_mipmaps()
             self.hiz.filter = (moderngl.NEAREST_MIPMAP_NEAREST, moderngl.NEAREST)
             self.levels = uni["u_hiz_levels"]
-            self.hiz_prog = ctx.compute_shader(__import__("shaders").source("hiz.comp"))
+            self.hiz_prog = ctx.compute_shader(shaders.source("hiz.comp"))
 
     def _cmd(self, k):
         while len(self.cmds) <= k:
