@@ -125,34 +125,58 @@ def droplet_mesh(scene: Scene, tol_px: float):
 
 # --- environment with the sun painted in ------------------------------------------------------
 
+def register_dropletpath(mi) -> None:
+    """The plugin (backends/_dropletpath.py) binds to the variant active when its module
+    ran: another variant in the same process re-runs it."""
+    import importlib
+    from . import _dropletpath
+    if _dropletpath.VARIANT != mi.variant():
+        importlib.reload(_dropletpath)
+
+
+MAX_ENV_WIDTH = 8192       # 8192 x 4096 RGB float32 = 400 MB; finer only costs memory
+
+
 def sun_envmap(scene: Scene, min_width: int = envmod.LATLONG_SIZE[0]):
     """The lat-long bake plus a disk of the sun's angular radius whose integrated irradiance
     (on a plane facing it) equals the scene's sun irradiance. Texels are small against the
-    disk (at least 4 across its radius) so the disk is resolved."""
+    disk (4 across its radius, up to MAX_ENV_WIDTH: a 0.1 degree sun gets 2.3) so the disk
+    is resolved; the irradiance is exact whatever the texel count. Baked in bands of rows
+    and painted only near the sun, so memory stays at the image's own size."""
     r = math.radians(scene.sun.angular_radius_deg)
     width = min_width
-    while 2 * math.pi / width > r / 4 and width < 16384:
+    while 2 * math.pi / width > r / 4 and width < MAX_ENV_WIDTH:
         width *= 2
     height = width // 2
     env = scene.environment
-    img = envmod.bake_latlong(env, width, height).astype(np.float64) if env.type != "none" \
-        else np.zeros((height, width, 3))
+    img = np.zeros((height, width, 3), np.float32)
+    if env.type != "none":
+        for r0 in range(0, height, 256):
+            rows = range(r0, min(r0 + 256, height))
+            img[r0:rows.stop] = envmod.radiance(env, envmod.latlong_dirs(width, height, rows))
     E = np.asarray(scene.sun.irradiance, np.float64)
     if E.max() <= 0:
-        return img.astype(np.float32)
+        return img
     to_sun = -np.asarray(scene.sun.direction, np.float64)
     to_sun /= np.linalg.norm(to_sun)
-    dirs = envmod.latlong_dirs(width, height)
-    cosg = np.clip(dirs @ to_sun, -1, 1)
-    near = cosg > math.cos(r + 4 * 2 * math.pi / width)
-    gamma = np.arccos(cosg[near])
     texel = 2 * math.pi / width
+    reach = r + 4 * texel                                # the disk and its anti-aliased rim
+    theta_sun = math.acos(np.clip(to_sun[1], -1, 1))
+    lo = max(0, int((theta_sun - reach) / math.pi * height) - 1)
+    hi = min(height, int((theta_sun + reach) / math.pi * height) + 2)
+    rows = range(lo, hi)
+    dirs = envmod.latlong_dirs(width, height, rows)
+    cosg = np.clip(dirs @ to_sun, -1, 1)
+    near = cosg > math.cos(reach)
+    gamma = np.arccos(cosg[near])
     cover = np.clip((r - gamma) / texel + 0.5, 0.0, 1.0)          # anti-aliased edge
     theta = np.arccos(np.clip(dirs[..., 1][near], -1, 1))
-    omega = (2 * math.pi / width) * (math.pi / height) * np.sin(theta)
+    omega = texel * (math.pi / height) * np.sin(theta)
     weight = (cover * omega * cosg[near]).sum()
-    img[near] += cover[:, None] * (E / weight)[None, :]
-    return img.astype(np.float32)
+    band = img[lo:hi].astype(np.float64)
+    band[near] += cover[:, None] * (E / weight)[None, :]
+    img[lo:hi] = band
+    return img
 
 
 class MitsubaBackend(Backend):
@@ -160,7 +184,10 @@ class MitsubaBackend(Backend):
     options = {
         "spp": Option(64, "samples per pixel", int, lo=1, hi=1 << 20),
         "seed": Option(0, "sampler seed", int, lo=0, hi=2**31 - 1),
-        "max_depth": Option(32, "volpath maximum path depth", int, lo=2, hi=1024),
+        "max_depth": Option(32, "maximum path depth", int, lo=2, hi=1024),
+        "integrator": Option("dropletpath", "dropletpath (Beer-Lambert applied exactly) or "
+                             "volpath (an albedo-0 medium: the same expectation, with the "
+                             "transmittance sampled)", str, choices=("dropletpath", "volpath")),
         "geometry": Option("mesh", "droplets as one icosphere mesh, or one 'exact' sphere each",
                            str, choices=("mesh", "exact")),
         "mesh_tol_px": Option(0.1, "icosphere silhouette error allowed, in pixels", float,
@@ -238,6 +265,14 @@ class MitsubaBackend(Backend):
         return {"type": "homogeneous", "sigma_t": {"type": "rgb", "value": (chi / scale).tolist()},
                 "scale": scale, "albedo": {"type": "rgb", "value": 0.0}}
 
+    def integrator_dict(self):
+        if self.s["integrator"] == "volpath":
+            return {"type": "volpath", "max_depth": self.s["max_depth"]}
+        register_dropletpath(self.mi)
+        chi = self.scene.material.absorption
+        return {"type": "dropletpath", "max_depth": self.s["max_depth"],
+                "chi_r": float(chi[0]), "chi_g": float(chi[1]), "chi_b": float(chi[2])}
+
     def sensor_dict(self):
         mi, cam = self.mi, self.scene.camera
         w, h = cam.resolution
@@ -253,8 +288,7 @@ class MitsubaBackend(Backend):
     def scene_dict(self, coverage=False):
         """coverage=True: droplets as unit emitters over black, for pixel-coverage masks."""
         mi, scene = self.mi, self.scene
-        d = {"type": "scene", "sensor": self.sensor_dict(),
-             "integrator": {"type": "volpath", "max_depth": self.s["max_depth"]}}
+        d = {"type": "scene", "sensor": self.sensor_dict(), "integrator": self.integrator_dict()}
         black = {"type": "diffuse", "reflectance": {"type": "rgb", "value": 0.0}}
         if not coverage:
             env = sun_envmap(scene)
@@ -273,7 +307,7 @@ class MitsubaBackend(Backend):
                 look = {"bsdf": black, "emitter": {"type": "area", "radiance": 1.0}}
             else:
                 look = {"bsdf": self.droplet_bsdf()}
-                med = self.droplet_medium()
+                med = self.droplet_medium() if self.s["integrator"] == "volpath" else None
                 if med is not None:
                     look["interior"] = med
             if self.s["geometry"] == "exact":
@@ -300,6 +334,16 @@ class MitsubaBackend(Backend):
         compile_ms = sum(k.get("codegen_time", 0.0) + k.get("backend_time", 0.0)
                          for k in hist if not k.get("cache_hit", False))
         return arr, wall, compile_ms
+
+    RESEED_KEYS = ("seed", "spp", "coverage_spp", "warmup", "frames")
+
+    def reseed(self, settings: dict) -> None:
+        """Render further shards of the prepared scene: only sampling settings may change."""
+        changed = {k for k in settings if settings[k] != self.s.get(k)} - set(self.RESEED_KEYS)
+        if changed:
+            raise ValueError(f"reseed cannot change {sorted(changed)}: prepare again")
+        self.s = dict(settings)
+        self.frame_index = 0
 
     def render(self) -> Frame:
         seed = self.s["seed"] + self.frame_index * 1_000_003   # fresh noise per frame

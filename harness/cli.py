@@ -89,7 +89,20 @@ def cmd_render(a):
 def _gt_settings(a):
     if a.no_gt:
         return None
+    if a.gt_target is not None:
+        if not 0 < a.gt_target < 1:
+            raise InputError("--gt-target", f"a droplet-region SSIM in (0, 1), e.g. 0.98; got "
+                             f"{a.gt_target}")
+        return {"target": a.gt_target, "estimator": a.gt_estimator, "shard_spp": a.gt_spp,
+                "max_spp": a.gt_max_spp, "time_budget_s": a.gt_time_budget,
+                **_settings(a.gt_set)}
     return {"spp": a.gt_spp, "seeds": [0, 1], **_settings(a.gt_set)}
+
+
+def _client(a):
+    from . import converge
+    return converge.local_client(a.workers, a.scheduler) if (a.workers or a.scheduler) \
+        else None
 
 
 def _scene_spec(a, scene):
@@ -133,8 +146,13 @@ def cmd_run(a):
     run_dir = Path(a.results) / (a.name or f"{scene.name.replace(':', '_')}-{stamp}")
     if not a.quiet and not a.json:
         print(f"run {run_dir}: {scene.id}", file=sys.stderr)
-    point = runs.run_point(_scene_spec(a, scene), settings, run_dir, gt, a.timeout,
-                           _progress(a))
+    client = _client(a) if gt and gt.get("target") else None
+    try:
+        point = runs.run_point(_scene_spec(a, scene), settings, run_dir, gt, a.timeout,
+                               _progress(a), client)
+    finally:
+        if client is not None:
+            client.close()
     for n, why in unavailable.items():
         point["entries"][n] = {"status": "unavailable", "reason": why, "backend": n}
     summary = {**_machine_summary(scene), "point": point}
@@ -150,6 +168,11 @@ def cmd_run(a):
                          f"{e['device']}")
         else:
             lines.append(f"{n:12s} {e['status']}: {e.get('reason', '')}")
+    st = point.get("gt_status")
+    if st is not None:
+        lines.append(f"GT {st['spp']} spp: " + ("converged" if st["converged"] else
+                     "NOT converged") + f" (floor {_num(st['floor_droplets'])}, target "
+                     f"{st['target']})")
     _emit(a, {"run": str(run_dir), "report": str(path), "point": point},
           "\n".join(lines + [f"report: {path}"]))
     return 0 if any(e["status"] == "ok" for e in point["entries"].values()) else 1
@@ -182,7 +205,7 @@ def cmd_sweep(a):
     name = a.name or runs.sweep_name(a.scene, grid, classes, base_sets)
     sweep_dir = Path(a.results) / name
     base_scene = _scene(a)
-    points, specs = [], list(runs.sweep_points(grid))
+    specs = list(runs.sweep_points(grid))
     # validate every point before rendering any
     plan = []
     for values in specs:
@@ -193,13 +216,15 @@ def cmd_sweep(a):
                 "resolution": scene_vals.get("resolution",
                                              list(base_scene.camera.resolution))}
         plan.append((values, spec, runs.split_settings(sets, classes)))
-    bar = tqdm(plan, desc=name, unit="point", disable=a.quiet or a.json)
-    for values, spec, settings in bar:
-        bar.set_postfix_str(runs.point_id(values))
-        pdir = sweep_dir / "points" / runs.point_id(values)
-        p = runs.run_point(spec, settings, pdir, gt, a.timeout)
-        p["values"] = values
-        points.append(p)
+    bar = tqdm(total=len(plan), desc=name, unit="point", disable=a.quiet or a.json)
+    client = _client(a)
+    try:
+        points = runs.run_points(plan, sweep_dir, gt, a.timeout, client,
+                                 lambda pid: (bar.set_postfix_str(pid), bar.update()))
+    finally:
+        bar.close()
+        if client is not None:
+            client.close()
     scene = scene_from_arg(a.scene, a.particles, a.seed, tuple(base_scene.camera.resolution))
     summary = {**_machine_summary(scene), "grid": grid, "points": points}
     output.write_json(sweep_dir / "sweep.json", summary)
@@ -259,8 +284,7 @@ def cmd_gt(a):
     spec = _scene_spec(a, scene)
     gt = {"max_depth": 32, **_settings(a.gt_set)}
     out = Path(a.results) / (a.name or f"gt-{scene.name.replace(':', '_')}-{scene.count}")
-    client = converge.local_client(a.workers, a.scheduler) if (a.workers or a.scheduler) \
-        else None
+    client = _client(a)
 
     def progress(h):
         if not (a.quiet or a.json):
@@ -288,6 +312,44 @@ def cmd_gt(a):
           f"{_num((r['floor'] or {}).get('ssim_droplets'))} (target {a.target}, estimator "
           f"{a.estimator}) -> {out}")
     return 0 if r["converged"] else 1
+
+
+def _floats(flag, text):
+    try:
+        vals = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise InputError(flag, f"expected comma-separated numbers, got {text!r}") from None
+    if not vals or min(vals) <= 0:
+        raise InputError(flag, f"expected positive numbers, got {text!r}")
+    return vals
+
+
+def cmd_knobs(a):
+    """The GT variance knobs (sun radius x roughness) against the GL-model mismatch."""
+    from . import knobs
+    suns, roughs = _floats("--sun", a.sun), _floats("--roughness", a.roughness)
+    scene = _scene(a)
+    for r in roughs:          # validate every point before any render
+        knobs.knob_scene(scene, suns[0], r)
+    out = Path(a.results) / (a.name or f"knobs-{scene.name.replace(':', '_')}-{scene.count}")
+    client = _client(a)
+
+    def progress(row):
+        if not (a.quiet or a.json):
+            print(f"  sun {row['sun_deg']:5g} deg  roughness {row['roughness']:5g}: floor "
+                  f"{row['floor_mean']:.3f} mean / {row['floor_mom']:.3f} MoM; GL vs GT SSIM "
+                  f"{row['gl_ssim_mom']:.3f}, mean radiance {100 * row['gl_mean_rel_diff']:+.1f} "
+                  f"%  ({row['gt_seconds']:.0f} s)", file=sys.stderr)
+    try:
+        rows = knobs.measure(scene, suns, roughs, out / "points", progress, shards=a.shards,
+                             shard_spp=a.shard_spp, gt=_settings(a.gt_set), client=client)
+    finally:
+        if client is not None:
+            client.close()
+    knobs.write(rows, out, scene)
+    _emit(a, {"rows": rows, "out": str(out)}, f"{len(rows)} points -> {out}/knobs.csv, "
+          "knobs.png")
+    return 0
 
 
 def cmd_compare(a):
@@ -341,7 +403,19 @@ def build_parser():
                        help="backend to run (repeatable; default: every available one)")
         x.add_argument("--set", action="append", metavar="[BACKEND.]KEY=VALUE",
                        help="backend setting; unscoped keys go to every backend that has them")
-        x.add_argument("--gt-spp", type=int, default=64, help="ground-truth samples per pixel")
+        x.add_argument("--gt-spp", type=int, default=64, help="ground-truth samples per pixel "
+                       "(with --gt-target: per shard)")
+        x.add_argument("--gt-target", type=float, help="render the ground truth in shards "
+                       "until its droplet-region noise floor SSIM reaches this (e.g. 0.98)")
+        x.add_argument("--gt-estimator", choices=("mean", "mom"), default="mean",
+                       help="with --gt-target: plain mean or median-of-means")
+        x.add_argument("--gt-max-spp", type=int, default=4096, help="with --gt-target")
+        x.add_argument("--gt-time-budget", type=float, default=3600,
+                       help="with --gt-target: seconds")
+        x.add_argument("--workers", type=int, help="dask LocalCluster workers: GT shards "
+                       "(run) or whole points (sweep) run on them; concurrent renders share "
+                       "the machine, so their timings are not comparable")
+        x.add_argument("--scheduler", help="an existing dask scheduler, tcp://HOST:PORT")
         x.add_argument("--gt-set", action="append", metavar="KEY=VALUE",
                        help="other ground-truth (mitsuba) settings")
         x.add_argument("--no-gt", action="store_true", help="skip the ground truth")
@@ -400,6 +474,20 @@ def build_parser():
     g.add_argument("--results", default=str(RESULTS))
     g.add_argument("--name")
     g.set_defaults(fn=cmd_gt)
+
+    k = sub.add_parser("knobs", help="GT variance against GL-model mismatch over sun radius "
+                       "x droplet roughness")
+    _scene_args(k)
+    k.add_argument("--sun", default="0.25,0.5,1,2", help="sun angular radii, degrees")
+    k.add_argument("--roughness", default="0.02,0.05,0.1,0.2", help="GGX alphas")
+    k.add_argument("--shards", type=int, default=12)
+    k.add_argument("--shard-spp", type=int, default=32)
+    k.add_argument("--workers", type=int, help="dask LocalCluster workers")
+    k.add_argument("--scheduler", help="an existing dask scheduler, tcp://HOST:PORT")
+    k.add_argument("--gt-set", action="append", metavar="KEY=VALUE")
+    k.add_argument("--results", default=str(RESULTS))
+    k.add_argument("--name")
+    k.set_defaults(fn=cmd_knobs)
 
     c = sub.add_parser("compare", help="two images (.npy/.png) or two result folders")
     c.add_argument("a")

@@ -31,32 +31,54 @@ def shard_job(scene_spec: dict, gt: dict, seed: int, spp: int, out_root: Path,
             "out": str(Path(out_root) / f"shard-{seed}")}
 
 
-def _run(job, timeout_s):
-    r = isolate.run_isolated(job, timeout_s)
-    if r["status"] != "ok":
-        raise RuntimeError(f"shard {job['settings']['seed']} failed: {r.get('reason')}")
-    return job["out"]
+def batch(jobs: list[dict], n: int) -> list[dict]:
+    """Merge single-seed shard jobs into at most n jobs, each of which prepares the scene once
+    and renders its seeds in turn (render_job.run_shards): the per-process start, scene load
+    and kernel compilation are paid once per batch, not once per shard."""
+    out = []
+    for g in (jobs[i::n] for i in range(max(1, n))):
+        if not g:
+            continue
+        common = {k: v for k, v in g[0]["settings"].items() if k not in ("seed", "coverage_spp")}
+        shards = [{"out": j["out"], **{k: j["settings"][k] for k in ("seed", "coverage_spp")
+                                       if k in j["settings"]}} for j in g]
+        out.append({**{k: v for k, v in g[0].items() if k not in ("out", "settings")},
+                    "settings": common, "shards": shards})
+    return out
+
+
+def _run(job, timeout_s) -> list[str]:
+    """Run one shard job or one batch of them in a worker process; their folders."""
+    n = len(job.get("shards", [job]))
+    r = isolate.run_isolated(job, timeout_s * n)
+    if isinstance(r, dict) and r.get("status") != "ok":
+        raise RuntimeError(f"shard job failed: {r.get('reason')}")
+    return [sh["out"] for sh in job["shards"]] if "shards" in job else [job["out"]]
+
+
+def workers(client) -> int:
+    return max(1, len(client.scheduler_info().get("workers", {}))) if client else 1
 
 
 def run_shards(jobs, client=None, timeout_s=3600, progress=None) -> list[str]:
-    """Run shard jobs locally (client None) or as dask tasks; returns their folders, in the
-    order of `jobs`."""
-    if client is None:
-        out = []
-        for j in jobs:
-            out.append(_run(j, timeout_s))
-            if progress:
-                progress(len(out), len(jobs))
-        return out
-    from distributed import as_completed
-    futs = [client.submit(_run, j, timeout_s, key=f"shard-{j['settings']['seed']}-"
-                          f"{abs(hash(j['out']))}", retries=3, pure=False) for j in jobs]
+    """Run shard jobs here (one batch) or as dask tasks (a batch per worker; a lost worker's
+    batch is retried, its finished shards come back from the cache); returns their folders,
+    in the order of `jobs`."""
+    batches = batch(jobs, workers(client))
     done = 0
-    for _ in as_completed(futs):
-        done += 1
-        if progress:
-            progress(done, len(jobs))
-    return [f.result() for f in futs]
+    if client is None:
+        for b in batches:
+            done += len(_run(b, timeout_s))
+            if progress:
+                progress(done, len(jobs))
+    else:
+        from distributed import as_completed
+        futs = [client.submit(_run, b, timeout_s, retries=3, pure=False) for b in batches]
+        for f in as_completed(futs):
+            done += len(f.result())
+            if progress:
+                progress(done, len(jobs))
+    return [j["out"] for j in jobs]
 
 
 def load(dirs) -> np.ndarray:

@@ -10,8 +10,13 @@ from pathlib import Path
 
 
 def run_isolated(job: dict, timeout_s: float = 1800) -> dict:
-    """Returns run.json's content, or {'status': 'failed', 'reason': ...}."""
-    job = {**job, "out": str(Path(job["out"]).resolve())}
+    """Returns run.json's content (a list of them for a job of 'shards'), or {'status':
+    'failed', 'reason': ...}."""
+    if "shards" in job:
+        job = {**job, "shards": [{**sh, "out": str(Path(sh["out"]).resolve())}
+                                 for sh in job["shards"]]}
+    else:
+        job = {**job, "out": str(Path(job["out"]).resolve())}
     if os.path.exists(job["scene"]):
         job["scene"] = str(Path(job["scene"]).resolve())
     env = dict(os.environ)
@@ -30,4 +35,6 @@ def run_isolated(job: dict, timeout_s: float = 1800) -> dict:
             why = f"exit status {p.returncode}"
         return {"status": "failed", "backend": job["backend"],
                 "reason": f"{why}: {' | '.join(tail) or 'no output'}"}
+    if "shards" in job:
+        return [json.loads((Path(sh["out"]) / "run.json").read_text()) for sh in job["shards"]]
     return json.loads((Path(job["out"]) / "run.json").read_text())

@@ -127,6 +127,12 @@ class Evaluator:
 
 # --- accuracy table ------------------------------------------------------------------------
 
+# Below this the grazing-entry value of psi is the back pole itself (n = sqrt 2, where
+# 2 asin(1/n) - pi/2 is 0 up to libm rounding: +-2e-16 or 0 depending on the machine); the
+# back-pole region covers it.
+GRAZING_ON_POLE = 1e-9
+
+
 def special_psi(n: float) -> dict:
     """Where paths merge or vanish: the caustic (g's extremum) and the grazing entry."""
     out = {"grazing entry": abs(float(g(math.pi / 2, n)))}
@@ -149,7 +155,7 @@ def regions(n: float, rng) -> dict:
         eps = np.logspace(-7, -1, 100)
         out["caustic"] = np.concatenate([gm * (1 - eps), gm * (1 + eps)])
     gg = abs(float(g(math.pi / 2, n)))
-    if gg > 0:
+    if gg > GRAZING_ON_POLE:
         eps = np.logspace(-7, -1, 100)
         out["grazing entry"] = np.concatenate([gg * (1 - eps), gg * (1 + eps)])
     out["terminator"] = math.pi / 2 + np.linspace(-0.05, 0.05, 101)

@@ -42,6 +42,10 @@ def write_png(path, srgb: np.ndarray):
     _atomic(path, lambda f: img.save(f, format="PNG"))
 
 
+def write_bytes(path, data: bytes):
+    _atomic(path, lambda f: f.write(data))
+
+
 def write_text(path, text: str):
     _atomic(path, lambda f: f.write(text), "w")
 

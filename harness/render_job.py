@@ -22,30 +22,74 @@ def summarize(values) -> dict:
             "max": float(a.max()), "n": int(a.size)}
 
 
+def _scene(job):
+    return scene_from_arg(job["scene"], job.get("particles"), job.get("seed"),
+                          tuple(job["resolution"]) if job.get("resolution") else None)
+
+
+def _cache_key(job, scene, backend, settings):
+    identity = backend.cache_identity(settings) if job.get("use_cache", True) else None
+    return gt_cache.key(scene, job["backend"], settings, identity) if identity else None
+
+
 def run(job: dict) -> dict:
-    scene = scene_from_arg(job["scene"], job.get("particles"), job.get("seed"),
-                           tuple(job["resolution"]) if job.get("resolution") else None)
+    if "shards" in job:
+        return run_shards(job)
+    scene = _scene(job)
     backend = load_backend(job["backend"])()
     settings = backend.settings(job.get("settings", {}))
-    identity = backend.cache_identity(settings) if job.get("use_cache", True) else None
-    ckey = gt_cache.key(scene, job["backend"], settings, identity) if identity else None
+    ckey = _cache_key(job, scene, backend, settings)
     if ckey and (hit := gt_cache.lookup(ckey)):
         return gt_cache.restore(hit, job["out"])
     t0 = time.perf_counter()
     backend.prepare(scene, settings)
     prepare_ms = (time.perf_counter() - t0) * 1e3
     try:
-        times, stages, frame = [], [], None
-        for i in range(settings["warmup"] + settings["frames"]):
-            t = time.perf_counter()
-            frame = backend.render()            # returns only once the image is read back
-            dt = (time.perf_counter() - t) * 1e3
-            if i >= settings["warmup"]:
-                times.append(dt)
-                stages.append(frame.timings_ms)
-        coverage = frame.coverage if frame.coverage is not None else backend.extra_coverage()
+        return _frames_and_write(job, scene, backend, settings, prepare_ms, ckey, job["out"])
     finally:
         backend.close()
+
+
+def run_shards(job: dict) -> list[dict]:
+    """Several seeds of one scene after a single prepare (a backend with reseed(): mitsuba):
+    job['shards'] = [{'seed': s, 'coverage_spp': c, 'out': dir}, ...]. Each shard is an
+    ordinary job folder and GT cache entry; cached shards are restored, not rendered."""
+    scene = _scene(job)
+    backend = load_backend(job["backend"])()
+    results, todo = {}, []
+    for i, sh in enumerate(job["shards"]):
+        st = backend.settings({**job.get("settings", {}),
+                               **{k: sh[k] for k in ("seed", "coverage_spp") if k in sh}})
+        ckey = _cache_key(job, scene, backend, st)
+        if ckey and (hit := gt_cache.lookup(ckey)):
+            results[i] = gt_cache.restore(hit, sh["out"])
+        else:
+            todo.append((i, sh, st, ckey))
+    if todo:
+        t0 = time.perf_counter()
+        backend.prepare(scene, todo[0][2])
+        prepare_ms = (time.perf_counter() - t0) * 1e3
+        try:
+            for n, (i, sh, st, ckey) in enumerate(todo):
+                if n:
+                    backend.reseed(st)
+                results[i] = _frames_and_write(job, scene, backend, st,
+                                               prepare_ms if n == 0 else 0.0, ckey, sh["out"])
+        finally:
+            backend.close()
+    return [results[i] for i in range(len(job["shards"]))]
+
+
+def _frames_and_write(job, scene, backend, settings, prepare_ms, ckey, out) -> dict:
+    times, stages, frame = [], [], None
+    for i in range(settings["warmup"] + settings["frames"]):
+        t = time.perf_counter()
+        frame = backend.render()            # returns only once the image is read back
+        dt = (time.perf_counter() - t) * 1e3
+        if i >= settings["warmup"]:
+            times.append(dt)
+            stages.append(frame.timings_ms)
+    coverage = frame.coverage if frame.coverage is not None else backend.extra_coverage()
     stage_names = sorted({k for s in stages for k in s})
     img = frame.image.astype(np.float32)
     ft = summarize(times)
@@ -65,7 +109,6 @@ def run(job: dict) -> dict:
         "machine": fingerprint.machine(), "dropbench": __version__,
         "finished": datetime.now(timezone.utc).isoformat(timespec="seconds"),
     }
-    out = job["out"]
     output.write_npy(f"{out}/image.npy", img)
     output.write_png(f"{out}/image.png", tonemap(img))
     if coverage is not None:

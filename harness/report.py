@@ -94,6 +94,8 @@ def _table(rows, varying) -> str:
         fl = r["floor"].get("ssim_droplets")
         below = fl is not None and r["ssim_d"] is not None and r["ssim_d"] >= fl
         cls = ' class="below" title="within the GT noise floor"' if below else ""
+        unconv = not (pt.get("gt_status") or {}).get("converged", True)
+        fl_cell = f"{_f(fl)}{' (not converged)' if unconv else ''}"
         c = r["counts"]
         label = _settings_label({**pt.get("values", {}), **r["settings"]}, varying)
         body.append(
@@ -102,7 +104,7 @@ def _table(rows, varying) -> str:
             f"<td>{_f(r['frame_ms'], '.1f')}</td><td>{_f(r['iqr'], '.1f')}</td>"
             f"<td>{_f(r['dps'], '.3g')}</td><td>{_f(r['ssim'])}</td>"
             f"<td{cls}>{_f(r['ssim_d'])}</td><td>{_f(r['psnr'], '.2f')}</td>"
-            f"<td>{_f(r['flip'])}</td><td>{_f(fl)}</td><td>{_f(c.get('primitives'), 'd')}</td>"
+            f"<td>{_f(r['flip'])}</td><td>{fl_cell}</td><td>{_f(c.get('primitives'), 'd')}</td>"
             f"<td>{_f(c.get('layers_used'), 'd')}</td><td class=l>{E(r['device'])}</td></tr>")
     return f"<table>{head}{''.join(body)}</table>"
 
@@ -182,6 +184,23 @@ def _error_split(points) -> str:
             "</th><th>GT noise (seed vs seed)</th></tr>" + "".join(out) + "</table>")
 
 
+def gt_sentence(p) -> str:
+    """What the reference is and whether it converged, in one paragraph."""
+    floor, st = p.get("noise_floor") or {}, p.get("gt_status")
+    if st is None:
+        return "<p>No ground truth: errors are not measured.</p>"
+    how = (f"median-of-means of {st.get('shards')} shards (biased, firefly-robust)"
+           if st.get("estimator") == "mom" else
+           f"mean of {st.get('shards')} shards" if st["mode"] == "converge"
+           else "one render; floor from a second seed")
+    took = f", {st['seconds']:.0f} s" if st.get("seconds") is not None else ""
+    state = ("converged" if st["converged"] else
+             '<b class=bad>NOT converged</b> (errors near its floor measure its noise)')
+    return (f"<p>Ground truth: {st.get('spp')} spp, {how}{took}. Noise floor SSIM frame "
+            f"{_f(floor.get('ssim'))}, droplets {_f(floor.get('ssim_droplets'))} against the "
+            f"target {_f(st.get('target'), '.3g')}: {state}.</p>")
+
+
 def point_title(p) -> str:
     v = p.get("values") or {}
     return ", ".join(f"{k}={v[k]}" for k in sorted(v)) or p["scene"]["scene"]
@@ -195,6 +214,7 @@ def _images(point) -> str:
         figs.append(f"<figure>{_img_tag(_png(tonemap(img)), 'ground truth')}<figcaption>"
                     f"<b>ground truth</b> ({E(gts[0].get('device', ''))}, "
                     f"spp {gts[0]['settings'].get('spp')}"
+                    f"{', %d shards' % gts[0]['shards'] if gts[0].get('shards') else ''}"
                     f"{', cached' if gts[0].get('cache_hit') else ''})</figcaption></figure>")
     for name, e in point["entries"].items():
         if e["status"] != "ok":
@@ -226,17 +246,14 @@ def _intro(summary) -> str:
             f"{m['cores']} cores, {m['memory_gib']} GiB. Every speed figure holds for its "
             "device only. SSIM is computed on one tone map (exposure 1, sRGB) over the full "
             "frame and over the droplet region (pixels droplets cover, dilated 2 px); a grey "
-            "droplet SSIM is at or above the ground truth's own noise floor (two seeds): an "
-            "error below what the reference can resolve.</p>")
+            "droplet SSIM is at or above the ground truth's own noise floor (two seeds, or two "
+            "halves of its shards): an error below what the reference can resolve.</p>")
 
 
 def write_run(run_dir: Path, summary: dict) -> Path:
     p = summary["point"]
     rows = _entry_rows([p])
-    floor = p.get("noise_floor") or {}
-    sections = ["<h2>Throughput and error</h2>", _table(rows, None),
-                f"<p>GT noise floor: SSIM frame {_f(floor.get('ssim'))}, droplets "
-                f"{_f(floor.get('ssim_droplets'))}.</p>",
+    sections = ["<h2>Throughput and error</h2>", _table(rows, None), gt_sentence(p),
                 "<h2>Speed against error</h2>", _plot(rows), _culling(rows), _error_split([p]),
                 "<h2>Images</h2><p>Tone-mapped linear RGB.</p>", _images(p)]
     path = Path(run_dir) / "report.html"
@@ -249,7 +266,10 @@ def write_sweep(sweep_dir: Path, summary: dict) -> Path:
     points = summary["points"]
     rows = _entry_rows(points)
     varying = sorted(summary["grid"])
-    sections = [f"<p>Grid: {E(json.dumps(summary['grid']))}; {len(points)} points.</p>",
+    unconv = sum(not (p.get("gt_status") or {}).get("converged", True) for p in points)
+    note = (f" <b class=bad>{unconv} of them have a ground truth that did NOT converge</b> "
+            "(floor below its target, marked in the table)." if unconv else "")
+    sections = [f"<p>Grid: {E(json.dumps(summary['grid']))}; {len(points)} points.{note}</p>",
                 "<h2>Speed against error</h2>", _plot(rows), "<h2>All points</h2>",
                 _table(rows, varying), _culling(rows), _error_split(points)]
     if points:

@@ -16,6 +16,7 @@ from scenes import InputError
 from . import isolate, metrics, output
 
 GT = "mitsuba"
+GT_TARGET = 0.98     # droplet-region noise-floor SSIM a reference must reach to count as converged
 SCENE_KEYS = ("particles", "seed", "resolution")
 
 
@@ -53,8 +54,9 @@ def _load_image(d: Path, name="image.npy"):
     return np.load(p) if p.exists() else None
 
 
-def evaluate(point_dir: Path, entries: dict, gt_entries: list) -> dict:
-    """Metrics of every ok entry against GT seed 0 on the shared droplet mask; noise floor."""
+def evaluate(point_dir: Path, entries: dict, gt_entries: list, floor=None) -> dict:
+    """Metrics of every ok entry against the first GT entry on the shared droplet mask; the
+    noise floor is `floor` (a converged GT's, between its halves) or GT seed 1 vs seed 0."""
     ok_gt = [g for g in gt_entries if g["status"] == "ok"]
     if not ok_gt:
         return {"noise_floor": None, "mask_pixels": None}
@@ -64,7 +66,8 @@ def evaluate(point_dir: Path, entries: dict, gt_entries: list) -> dict:
         cov = next((c for e in entries.values() if e["status"] == "ok"
                     and (c := _load_image(e["dir"], "coverage.npy")) is not None), None)
     mask = metrics.droplet_mask(cov) if cov is not None else None
-    floor = metrics.compare(_load_image(ok_gt[1]["dir"]), ref, mask) if len(ok_gt) > 1 else None
+    if floor is None and len(ok_gt) > 1:
+        floor = metrics.compare(_load_image(ok_gt[1]["dir"]), ref, mask)
     for e in entries.values():
         if e["status"] == "ok":
             img = _load_image(e["dir"])
@@ -92,9 +95,11 @@ def error_split(entries: dict, floor, mask):
 
 
 def run_point(scene_spec: dict, settings: dict, point_dir: Path, gt: dict | None,
-              timeout_s: float = 1800, progress=None) -> dict:
+              timeout_s: float = 1800, progress=None, client=None) -> dict:
     """scene_spec: scene/particles/seed/resolution; settings: backend -> settings dict;
-    gt: {'spp': .., 'seeds': [0, 1], ...} or None."""
+    gt: None, {'spp': .., 'seeds': [0, 1], ...} (fixed spp, two seeds) or {'target': ..,
+    'estimator': .., 'shard_spp': .., 'max_spp': .., 'time_budget_s': .., ...} (converging,
+    its shards on the dask `client` if one is given)."""
     point_dir = Path(point_dir)
     done = point_dir / "point.json"
     if done.exists():
@@ -108,17 +113,93 @@ def run_point(scene_spec: dict, settings: dict, point_dir: Path, gt: dict | None
             progress(backend, r)
         return r
 
-    gt_entries = []
-    if gt is not None:
+    gt_entries, conv = [], None
+    if gt is not None and gt.get("target") is not None:
+        gt_entries, conv = converging_gt(scene_spec, gt, point_dir, timeout_s, progress, client)
+    elif gt is not None:
         base = {k: v for k, v in gt.items() if k != "seeds"}
         for seed in gt.get("seeds", (0, 1)):
             gt_entries.append(job(GT, {**base, "seed": seed}, f"gt-seed{seed}"))
     entries = {name: job(name, st, name) for name, st in settings.items() if name != GT}
     point = {"scene": scene_spec, "settings": settings, "gt": gt, "gt_entries": gt_entries,
              "entries": entries}
-    point.update(evaluate(point_dir, entries, gt_entries))
+    point.update(evaluate(point_dir, entries, gt_entries, conv and conv.pop("floor")))
+    point["gt_status"] = gt_status(gt, conv, point["noise_floor"]) if gt is not None else None
     output.write_json(done, point)
     return point
+
+
+def converging_gt(scene_spec, gt: dict, point_dir: Path, timeout_s, progress=None,
+                  client=None):
+    """The GT as shards until its noise floor reaches gt['target'] (harness.converge); the
+    estimate (mean or median-of-means) is written as an ordinary GT entry, 'gt'."""
+    from . import converge
+    keys = ("target", "estimator", "shard_spp", "max_spp", "time_budget_s")
+    mi = {k: v for k, v in gt.items() if k not in keys}
+    r = converge.converge(scene_spec, mi, Path(point_dir) / "gt-shards", gt["target"],
+                          gt.get("shard_spp", 16), gt.get("max_spp", 4096),
+                          gt.get("time_budget_s", 3600.0), gt.get("estimator", "mean"),
+                          client=client, timeout_s=timeout_s)
+    d = Path(point_dir) / "gt"
+    est = r["mean"] if r["estimator"] == "mean" else r["median_of_means"]
+    output.write_npy(d / "image.npy", est.astype(np.float32))
+    output.write_npy(d / "variance.npy", r["variance"].astype(np.float32))
+    output.write_png(d / "image.png", metrics.tonemap(est))
+    first = json.loads((Path(r["dirs"][0]) / "run.json").read_text())
+    if (Path(r["dirs"][0]) / "coverage.npy").exists():
+        output.write_npy(d / "coverage.npy", np.load(Path(r["dirs"][0]) / "coverage.npy"))
+    entry = {"status": "ok", "backend": GT, "dir": str(d), "device": first.get("device"),
+             "settings": {**first["settings"], "spp": r["spp"], "seed": None},
+             "shards": r["shards"], "shard_dirs": r["dirs"]}
+    if progress:
+        progress(GT, {**entry, "frame_ms": r["seconds"] * 1e3})
+    conv = {k: r[k] for k in ("converged", "target", "estimator", "spp", "shards", "seconds",
+                              "history", "standard_error")}
+    conv["floor"] = {k: r["floor"][k] for k in ("ssim", "ssim_droplets")} if r["floor"] \
+        else None
+    return [entry], conv
+
+
+def gt_status(gt: dict, conv: dict | None, floor: dict | None) -> dict:
+    """Did the reference converge? A fixed-spp GT counts as converged when its seed-vs-seed
+    floor reaches GT_TARGET."""
+    f = (floor or {}).get("ssim_droplets")
+    if f is None:
+        f = (floor or {}).get("ssim")
+    if conv is not None:
+        return {"mode": "converge", **{k: v for k, v in conv.items() if k != "history"},
+                "floor_droplets": f}
+    return {"mode": "fixed", "spp": gt.get("spp"), "target": GT_TARGET, "estimator": "mean",
+            "floor_droplets": f, "converged": f is not None and f >= GT_TARGET}
+
+
+def _point_task(spec, settings, pdir, gt, timeout_s):
+    return run_point(spec, settings, pdir, gt, timeout_s)
+
+
+def run_points(plan, sweep_dir: Path, gt, timeout_s, client=None, done=None) -> list[dict]:
+    """plan: (values, scene_spec, settings) per point. Points run one after another here, or
+    as tasks on a dask `client` (a lost worker's point is retried; a finished point is
+    skipped by its point.json either way). Returns the points in plan order."""
+    dirs = [Path(sweep_dir) / "points" / point_id(v) for v, _, _ in plan]
+    if client is None:
+        points = []
+        for (values, spec, settings), pdir in zip(plan, dirs):
+            points.append(run_point(spec, settings, pdir, gt, timeout_s))
+            if done:
+                done(point_id(values))
+    else:
+        from distributed import as_completed
+        futs = {client.submit(_point_task, spec, settings, str(pdir.resolve()), gt, timeout_s,
+                              retries=2, pure=False): point_id(values)
+                for (values, spec, settings), pdir in zip(plan, dirs)}
+        for f in as_completed(futs):
+            if done:
+                done(futs[f])
+        points = [f.result() for f in futs]
+    for (values, _, _), p in zip(plan, points):
+        p["values"] = values
+    return points
 
 
 # --- sweeps ----------------------------------------------------------------------------------

@@ -81,9 +81,10 @@ def sample_cubemap(cube: np.ndarray, dirs: np.ndarray) -> np.ndarray:
 
 # --- lat-long (Mitsuba envmap convention: u = atan2(x, -z) / 2pi, v = acos(y) / pi) --------
 
-def latlong_dirs(width: int, height: int) -> np.ndarray:
+def latlong_dirs(width: int, height: int, rows: range | None = None) -> np.ndarray:
+    """(rows, width, 3) unit directions of texel centres; all rows unless `rows` is given."""
     u = (np.arange(width) + 0.5) / width
-    v = (np.arange(height) + 0.5) / height
+    v = (np.asarray(rows if rows is not None else range(height)) + 0.5) / height
     phi, theta = np.meshgrid(u * 2 * np.pi, v * np.pi)
     st = np.sin(theta)
     return np.stack([np.sin(phi) * st, np.cos(theta), -np.cos(phi) * st], axis=-1)

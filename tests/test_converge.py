@@ -1,4 +1,5 @@
 """A ground truth that converges: shards, variance, stopping, median-of-means, dask."""
+import json
 import os
 import signal
 import time
@@ -7,6 +8,7 @@ import numpy as np
 import pytest
 
 from harness import converge as cv
+from tests.conftest import run_cli
 
 pytestmark = [pytest.mark.mitsuba, pytest.mark.usefixtures("need_mitsuba")]
 SPEC = {"scene": "hard-cases:grazing-sun", "particles": 6, "seed": 0, "resolution": [48, 27]}
@@ -77,3 +79,90 @@ def test_local_cluster_matches_local_and_survives_a_killed_worker(tmp_path, monk
                    for s in range(600, 606))
     finally:
         client.close()
+
+
+def test_batched_shards_equal_single_shard_jobs(tmp_path, monkeypatch):
+    seeds = (700, 701, 702)
+    jobs = [cv.shard_job(SPEC, GT, s, 4, tmp_path / "one", coverage=i == 0)
+            for i, s in enumerate(seeds)]
+    singles = [cv._run(j, 600)[0] for j in jobs]                # a process per shard
+    monkeypatch.setenv("DROPBENCH_GT_CACHE", str(tmp_path / "cache2"))   # render them again
+    batched = [cv.shard_job(SPEC, GT, s, 4, tmp_path / "batch", coverage=i == 0)
+               for i, s in enumerate(seeds)]
+    (b,) = cv.batch(batched, 1)
+    assert len(b["shards"]) == 3
+    assert cv._run(b, 600) == [j["out"] for j in batched]
+    assert np.array_equal(cv.load(singles), cv.load([j["out"] for j in batched]))
+    runs = [json.loads((tmp_path / "batch" / f"shard-{s}" / "run.json").read_text())
+            for s in seeds]
+    assert runs[0]["prepare_ms"] > 0 and runs[1]["prepare_ms"] == runs[2]["prepare_ms"] == 0
+    assert (tmp_path / "batch" / "shard-700" / "coverage.npy").exists()     # first one only
+    assert not (tmp_path / "batch" / "shard-701" / "coverage.npy").exists()
+
+
+def test_reseed_refuses_a_setting_that_changes_the_scene():
+    from backends.mitsuba_gt import MitsubaBackend
+    b = MitsubaBackend()
+    b.s = b.settings({})
+    b.reseed({**b.s, "seed": 5, "spp": 8})
+    assert b.s["seed"] == 5
+    with pytest.raises(ValueError, match="geometry"):
+        b.reseed({**b.s, "geometry": "exact"})
+
+
+def test_run_with_a_converging_gt_says_whether_it_converged(tmp_path, need_gl):
+    common = ("run", "hard-cases:grazing-sun", "--particles", "6", "--resolution", "48x27",
+              "--backend", "gl-tess", "--gt-spp", "4", "--results", tmp_path)
+    p = run_cli(*common, "--name", "ok", "--gt-target", "0.9", "--gt-max-spp", "1024")
+    assert p.returncode == 0, p.stderr
+    pt = json.loads((tmp_path / "ok" / "summary.json").read_text())["point"]
+    st = pt["gt_status"]
+    assert st["mode"] == "converge" and st["converged"] and st["floor_droplets"] >= 0.9
+    assert pt["noise_floor"]["ssim_droplets"] == st["floor_droplets"]
+    assert pt["entries"]["gl-tess"]["metrics"]["ssim"] is not None
+    assert st["spp"] == st["shards"] * 4 and pt["gt_entries"][0]["settings"]["spp"] == st["spp"]
+    html = (tmp_path / "ok" / "report.html").read_text()
+    assert "converged" in html and "NOT converged" not in html
+    p = run_cli(*common, "--name", "no", "--gt-target", "0.99999", "--gt-max-spp", "16")
+    assert p.returncode == 0, p.stderr
+    st = json.loads((tmp_path / "no" / "summary.json").read_text())["point"]["gt_status"]
+    assert not st["converged"] and st["spp"] == 16
+    assert "NOT converged" in (tmp_path / "no" / "report.html").read_text()
+    assert "NOT converged" in p.stdout
+
+
+def test_bad_gt_target_is_one_line_exit_2(tmp_path):
+    p = run_cli("run", "--gt-target", "1.5", "--results", tmp_path)
+    assert p.returncode == 2 and p.stderr.count("\n") == 1 and "--gt-target" in p.stderr
+
+
+def _gt_shards(tmp_path, spec, gt, sub, n=8, spp=16):
+    s = _shards(tmp_path, range(900, 900 + n), spp, spec=spec, gt=gt, sub=sub)
+    return s, cv.mean_and_variance(s)
+
+
+def test_dropletpath_agrees_with_volpath_in_distribution(tmp_path):
+    """The analytic Beer-Lambert integrator against Mitsuba's volpath with an albedo-0
+    medium (same expectation, transmittance sampled): a GT regression test in the sense
+    of the z-test. A big absorbing droplet, where the two differ most in variance."""
+    spec = {"scene": "hard-cases:close-corner", "seed": 0, "resolution": [64, 36]}
+    dp, (m1, v1) = _gt_shards(tmp_path, spec, {**GT, "integrator": "dropletpath"}, "dp")
+    vp, (m2, v2) = _gt_shards(tmp_path, spec, {**GT, "integrator": "volpath"}, "vp")
+    assert cv.z_test(m1, v1, m2, v2, dof=7)["passed"]
+    mask = np.load(tmp_path / "dp" / "shard-900" / "coverage.npy") > 0.5
+    assert mask.sum() > 100
+    d1, d2 = dp[:, mask].mean(axis=1), vp[:, mask].mean(axis=1)     # (shards, 3)
+    se = np.sqrt(d1.var(axis=0, ddof=1) / len(d1) + d2.var(axis=0, ddof=1) / len(d2))
+    assert np.all(np.abs(d1.mean(0) - d2.mean(0)) < 4 * se), (d1.mean(0), d2.mean(0), se)
+    assert v1[mask].sum() < 0.2 * v2[mask].sum()                   # and far less noise
+    # power: the same test sees a droplet that absorbs half as much
+    clear = tmp_path / "half.toml"
+    import dataclasses as dc
+    from scenes import io as scene_io
+    sc = scene_io.scene_from_arg(spec["scene"], None, 0, (64, 36))
+    scene_io.save(dc.replace(sc, material=dc.replace(
+        sc.material, absorption=tuple(0.5 * a for a in sc.material.absorption))), clear)
+    hp, _ = _gt_shards(tmp_path, {"scene": str(clear)}, {**GT, "integrator": "dropletpath"},
+                       "half")
+    d3 = hp[:, mask].mean(axis=1)
+    assert np.any(np.abs(d3.mean(0) - d2.mean(0)) > 4 * se)

@@ -1,11 +1,13 @@
 """The gate for every later SSIM: the ground truth and the GL image differ only where the
 models differ. Same camera, same occluders, same environment, same pixels."""
+import dataclasses as dc
 import json
 
 import numpy as np
 import pytest
 
-from backends.mitsuba_gt import MitsubaBackend, droplet_levels, icosphere, sun_envmap
+from backends.mitsuba_gt import (MAX_ENV_WIDTH, MitsubaBackend, droplet_levels, icosphere,
+                                 sun_envmap)
 from harness.metrics import tonemap
 from scenes import Camera, Droplets, Environment, Scene, Sun
 from scenes.generators import generate
@@ -52,15 +54,19 @@ def test_single_droplet_same_pixels(need_gl):
                    - (w * cov).sum() / cov.sum()) < 0.05
 
 
-def test_sun_disk_has_the_scene_irradiance(need_mitsuba):
+@pytest.mark.parametrize("radius_deg", [0.5, 0.1])
+def test_sun_disk_has_the_scene_irradiance(need_mitsuba, radius_deg):
     """A white Lambertian plane facing the sun, lit by the envmap with the painted disk only,
-    must show E / pi: checks Mitsuba's lat-long convention and the disk's normalisation."""
+    must show E / pi: checks Mitsuba's lat-long convention and the disk's normalisation --
+    also for a disk only ~2 texels across its radius at the capped map width."""
     import mitsuba as mi
-    sun = Sun(direction=(0.4, -0.7, -0.59), irradiance=(2.0, 1.0, 0.5), angular_radius_deg=0.5)
+    sun = Sun(direction=(0.4, -0.7, -0.59), irradiance=(2.0, 1.0, 0.5),
+              angular_radius_deg=radius_deg)
     scene = Scene("sun", Camera(position=(0, 0, 3), target=(0, 0, 0), resolution=(32, 32)),
                   Droplets(np.zeros((0, 3)), np.zeros(0)), sun=sun,
                   environment=Environment(type="none"))
     env = sun_envmap(scene)
+    assert env.shape[1] <= MAX_ENV_WIDTH and env.dtype == np.float32
     n = -np.asarray(sun.direction) / np.linalg.norm(sun.direction)
     to_world = mi.ScalarTransform4f().look_at(origin=[0, 0, 0], target=list(n), up=[0, 1, 0])
     d = {"type": "scene", "integrator": {"type": "direct", "emitter_samples": 4},
@@ -75,6 +81,21 @@ def test_sun_disk_has_the_scene_irradiance(need_mitsuba):
     img = np.asarray(mi.render(mi.load_dict(d), spp=256))
     np.testing.assert_allclose(img.reshape(-1, 3).mean(axis=0), np.array(sun.irradiance) / np.pi,
                                rtol=0.01)
+
+
+def test_sky_part_of_the_sun_envmap_is_the_plain_bake():
+    from scenes import environment as envmod
+    scene = generate("tire-spray", 10, 0, (32, 18))
+    dark = dc.replace(scene, sun=dc.replace(scene.sun, irradiance=(0.0, 0.0, 0.0)))
+    lit = sun_envmap(scene)
+    h, w = lit.shape[:2]
+    np.testing.assert_array_equal(sun_envmap(dark), envmod.bake_latlong(scene.environment, w, h))
+    changed = np.any(lit != sun_envmap(dark), axis=-1)
+    rows, cols = np.nonzero(changed)
+    d = envmod.latlong_dirs(w, h)[rows, cols]                    # every changed texel is
+    to_sun = -np.asarray(scene.sun.direction) / np.linalg.norm(scene.sun.direction)
+    reach = np.radians(scene.sun.angular_radius_deg) + 4 * 2 * np.pi / lit.shape[1]
+    assert changed.any() and np.all(d @ to_sun > np.cos(reach) - 1e-9)   # near the sun
 
 
 def test_mesh_and_exact_spheres_agree_within_noise():

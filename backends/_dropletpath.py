@@ -1,0 +1,103 @@
+"""`dropletpath`, a Mitsuba integrator plugin, registered on import (mitsuba_gt imports it once
+a variant is set): a unidirectional path tracer (emitter sampling with MIS, Russian roulette:
+Mitsuba's `path`) that applies Beer-Lambert absorption inside droplets analytically.
+
+Why not `volpath` with an albedo-0 homogeneous medium: it estimates a segment's
+transmittance exp(-chi t) by sampling a free-flight distance and killing the path on a
+collision, a Bernoulli estimate whose relative variance (1 - T) / T per sample grows fast
+with chi * t (red, chi = 20/m, through a 16 cm drop: T = 0.04, relative std 5 per sample) --
+measured: large absorbing droplets stay grainy at thousands of spp. Here the throughput is
+multiplied by exp(-chi t) exactly, so absorption adds no variance at all.
+
+Valid for the scenes dropbench builds: droplets are closed, non-overlapping dielectric
+surfaces in air with one absorption coefficient chi; a path is inside a droplet after an odd
+number of transmissions (other surfaces are black-BSDF emitters: a path ends there). Shadow
+rays never cross a droplet's interior (its far wall blocks them), so emitter sampling needs
+no transmittance."""
+from __future__ import annotations
+
+# Imported by register() once a variant is set: mi.SamplingIntegrator is the current
+# variant's class, and dr.syntax reads module globals (not closures), hence module level.
+import drjit as dr
+import mitsuba as mi
+
+
+def mis_weight(a, b):                                        # power heuristic
+    a2, b2 = dr.square(a), dr.square(b)
+    w = a2 / (a2 + b2)
+    return dr.detach(dr.select(dr.isfinite(w), w, 0))
+
+
+class DropletPath(mi.SamplingIntegrator):
+    def __init__(self, props):
+        super().__init__(props)
+        self.max_depth = props.get("max_depth", 32)
+        self.rr_depth = props.get("rr_depth", 5)
+        self.chi = mi.Color3f(props.get("chi_r", 0.0), props.get("chi_g", 0.0),
+                              props.get("chi_b", 0.0))
+
+    @dr.syntax
+    def sample(self, scene, sampler, ray, medium=None, active=True):
+        ctx = mi.BSDFContext()
+        ray = mi.Ray3f(ray)
+        depth = mi.UInt32(0)
+        L = mi.Spectrum(0)
+        beta = mi.Spectrum(1)
+        eta = mi.Float(1)
+        inside = mi.Bool(False)
+        active = mi.Bool(active)
+        prev_si = dr.zeros(mi.SurfaceInteraction3f)
+        prev_pdf = mi.Float(1.0)
+        prev_delta = mi.Bool(True)
+        chi = self.chi
+        while dr.hint(active, max_iterations=self.max_depth, label="dropletpath"):
+            si = scene.ray_intersect(ray, ray_flags=mi.RayFlags.All,
+                                     coherent=(depth == 0))
+            # the segment just travelled: exact transmittance inside a droplet (a ray
+            # that leaves a droplet without a hit is a leak: it carries nothing)
+            tr = dr.select(si.is_valid(), dr.exp(-chi * dr.select(si.is_valid(), si.t, 0)),
+                           0)
+            beta = dr.select(inside, beta * tr, beta)
+            bsdf = si.bsdf(ray)
+            # emitter hit by the BSDF-sampled ray, MIS-weighted against emitter sampling
+            ds = mi.DirectionSample3f(scene, si=si, ref=prev_si)
+            mis = mis_weight(prev_pdf, scene.pdf_emitter_direction(prev_si, ds, ~prev_delta))
+            L += beta * mis * ds.emitter.eval(si, active)
+            active_next = (depth + 1 < self.max_depth) & si.is_valid()
+            # emitter sampling
+            active_em = active_next & mi.has_flag(bsdf.flags(), mi.BSDFFlags.Smooth)
+            ds, em_w = scene.sample_emitter_direction(si, sampler.next_2d(), True,
+                                                      active_em)
+            active_em &= ds.pdf != 0.0
+            val, pdf = bsdf.eval_pdf(ctx, si, si.to_local(ds.d), active_em)
+            mis_em = dr.select(ds.delta, 1, mis_weight(ds.pdf, pdf))
+            L += dr.select(active_em, beta * mis_em * val * em_w, 0)
+            # continue the path
+            bs, w = bsdf.sample(ctx, si, sampler.next_1d(), sampler.next_2d(), active_next)
+            ray = si.spawn_ray(si.to_world(bs.wo))
+            eta *= bs.eta
+            beta *= w
+            inside ^= active_next & mi.has_flag(bs.sampled_type, mi.BSDFFlags.Transmission)
+            prev_si = dr.detach(si, True)
+            prev_pdf = bs.pdf
+            prev_delta = mi.has_flag(bs.sampled_type, mi.BSDFFlags.Delta)
+            bmax = dr.max(beta)
+            active_next &= bmax != 0
+            rr_prob = dr.minimum(bmax * dr.square(eta), 0.95)
+            rr = depth >= self.rr_depth
+            beta[rr] *= dr.rcp(rr_prob)
+            active_next &= ~rr | (sampler.next_1d() < rr_prob)
+            depth[si.is_valid()] += 1
+            active = active_next
+        return L, depth != 0, []
+
+    def aov_names(self):
+        return []
+
+    def to_string(self):
+        return f"DropletPath[max_depth={self.max_depth}]"
+
+
+
+VARIANT = mi.variant()
+mi.register_integrator("dropletpath", lambda props: DropletPath(props))
