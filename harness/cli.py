@@ -289,8 +289,9 @@ def cmd_gt(a):
     def progress(h):
         if not (a.quiet or a.json):
             print(f"  {h['spp']:6d} spp  {h['seconds']:7.1f} s  noise floor SSIM "
-                  f"{_num(h['ssim'])} frame, {_num(h['ssim_droplets'])} droplets",
-                  file=sys.stderr)
+                  f"{_num(h['ssim'])} frame, {_num(h['ssim_droplets'])} droplets (mean "
+                  f"{_num(h['ssim_droplets_mean'])}, median-of-means "
+                  f"{_num(h['ssim_droplets_mom'])})", file=sys.stderr)
     try:
         r = converge.converge(spec, gt, out / "shards", a.target, a.shard_spp, a.max_spp,
                               a.time_budget, a.estimator, client, progress=progress)
@@ -479,7 +480,7 @@ def build_parser():
                        "x droplet roughness")
     _scene_args(k)
     k.add_argument("--sun", default="0.25,0.5,1,2", help="sun angular radii, degrees")
-    k.add_argument("--roughness", default="0.02,0.05,0.1,0.2", help="GGX alphas")
+    k.add_argument("--roughness", default="0.005,0.01,0.02,0.05,0.1,0.2", help="GGX alphas")
     k.add_argument("--shards", type=int, default=12)
     k.add_argument("--shard-spp", type=int, default=32)
     k.add_argument("--workers", type=int, help="dask LocalCluster workers")

@@ -164,8 +164,11 @@ def converge(scene_spec, gt: dict, out_root: Path, target=0.98, shard_spp=16, ma
             mask = metrics.droplet_mask(np.load(cov)) if cov.exists() else None
         shards = load(dirs)
         fl = noise_floor(shards, mask, estimator)
+        other = "mom" if estimator == "mean" else "mean"       # both, for comparing them
         history.append({"spp": len(dirs) * shard_spp, "seconds": time.perf_counter() - t0,
-                        **fl})
+                        **fl, f"ssim_droplets_{estimator}": fl["ssim_droplets"],
+                        f"ssim_droplets_{other}": noise_floor(shards, mask, other)
+                        ["ssim_droplets"]})
         if progress:
             progress(history[-1])
         f = fl["ssim_droplets"] if fl["ssim_droplets"] is not None else fl["ssim"]

@@ -155,7 +155,9 @@ class Camera:
 class Sun:
     direction: tuple = (0.3, -0.8, -0.5)   # direction the light travels
     irradiance: tuple = (3.0, 2.9, 2.7)    # RGB, W/m^2-like units, on a plane facing the sun
-    angular_radius_deg: float = 0.5        # the path tracer's sun disk; GL uses a delta light
+    # the path tracer's sun disk (GL: a delta light). 0.1-2 deg changed neither the GT's noise
+    # nor its GL agreement measurably (dropbench knobs); 0.5 needs half the map width of 0.27
+    angular_radius_deg: float = 0.5
 
     def __post_init__(self):
         s = object.__setattr__
@@ -186,7 +188,10 @@ class Environment:
 class Material:
     ior: float = 1.333
     absorption: tuple = (20.0, 6.0, 3.0)   # chi, 1/m, Bouguer-Lambert, per RGB channel
-    roughness: float = 0.05                # GGX alpha (Cook-Torrance and roughdielectric)
+    # GGX alpha (Cook-Torrance and roughdielectric). Chosen with `dropbench knobs`: above
+    # 0.02 the GT gets noisier and GL brighter than it; 0.01 keeps the mean-radiance gap within
+    # 2 % on both a resolved droplet and tire spray (see README, variance knobs)
+    roughness: float = 0.01
     diffuse_weight: float = 0.0            # the paper's Lambert term; 0 = clear droplet
 
     def __post_init__(self):

@@ -166,3 +166,28 @@ def test_dropletpath_agrees_with_volpath_in_distribution(tmp_path):
                        "half")
     d3 = hp[:, mask].mean(axis=1)
     assert np.any(np.abs(d3.mean(0) - d2.mean(0)) > 4 * se)
+
+
+def test_knobs_measure_variance_and_mismatch(tmp_path, need_gl):
+    p = run_cli("knobs", "hard-cases:grazing-sun", "--particles", "6", "--resolution", "48x27",
+                "--sun", "0.5,2", "--roughness", "0.02,0.3", "--shards", "6", "--shard-spp",
+                "4", "--results", tmp_path, "--name", "k")
+    assert p.returncode == 0, p.stderr
+    d = tmp_path / "k"
+    rows = json.loads((d / "knobs.json").read_text())["rows"]
+    assert {(r["sun_deg"], r["roughness"]) for r in rows} == {(0.5, 0.02), (2, 0.02),
+                                                               (0.5, 0.3), (2, 0.3)}
+    for r in rows:
+        assert 0 < r["floor_mean"] <= 1 and 0 < r["gl_ssim_mom"] <= 1 and r["rel_stderr"] > 0
+        assert r["spp"] == 24 and np.isfinite(r["gl_mean_rel_diff"])
+    gl = {(r["sun_deg"], r["roughness"]): np.load(d / "points" / f"sun{r['sun_deg']:g}-a"
+                                                   f"{r['roughness']:g}" / "gl-tess" / "image.npy")
+          for r in rows}
+    assert np.array_equal(gl[(0.5, 0.02)], gl[(2, 0.02)])       # GL's sun is a delta light
+    assert not np.array_equal(gl[(0.5, 0.02)], gl[(0.5, 0.3)])   # roughness is GL's too
+    assert (d / "knobs.csv").read_text().count("\n") == 5 and (d / "knobs.png").exists()
+
+
+def test_knobs_bad_list_is_one_line_exit_2(tmp_path):
+    p = run_cli("knobs", "--sun", "0.5,-1", "hard-cases", "--results", tmp_path)
+    assert p.returncode == 2 and p.stderr.count("\n") == 1 and "--sun" in p.stderr
