@@ -53,6 +53,9 @@ class DropletPath(mi.SamplingIntegrator):
         while dr.hint(active, max_iterations=self.max_depth, label="dropletpath"):
             si = scene.ray_intersect(ray, ray_flags=mi.RayFlags.All,
                                      coherent=(depth == 0))
+            # a camera ray that starts inside a droplet (the near plane cuts it) meets the
+            # droplet's surface from behind: its first segment was inside
+            inside |= (depth == 0) & si.is_valid() & (dr.dot(si.n, ray.d) > 0)
             # the segment just travelled: exact transmittance inside a droplet (a ray
             # that leaves a droplet without a hit is a leak: it carries nothing)
             tr = dr.select(si.is_valid(), dr.exp(-chi * dr.select(si.is_valid(), si.t, 0)),
@@ -99,5 +102,21 @@ class DropletPath(mi.SamplingIntegrator):
 
 
 
+
+class DropletCoverage(mi.SamplingIntegrator):
+    """1 where the camera ray's first hit is an emitter (in the coverage scene: a droplet),
+    from either side -- an area emitter shines only forwards, and a camera inside a droplet
+    sees its back."""
+
+    def sample(self, scene, sampler, ray, medium=None, active=True):
+        si = scene.ray_intersect(ray, ray_flags=mi.RayFlags.Minimal, coherent=True)
+        hit = si.is_valid() & (si.shape.emitter() != None)            # noqa: E711
+        return mi.Spectrum(dr.select(hit, 1.0, 0.0)), si.is_valid(), []
+
+    def aov_names(self):
+        return []
+
+
 VARIANT = mi.variant()
 mi.register_integrator("dropletpath", lambda props: DropletPath(props))
+mi.register_integrator("dropletcoverage", lambda props: DropletCoverage(props))

@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 import time
 from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 
@@ -125,6 +126,17 @@ def droplet_mesh(scene: Scene, tol_px: float):
 
 # --- environment with the sun painted in ------------------------------------------------------
 
+@lru_cache(maxsize=None)
+def _translation_hash() -> str:
+    """A change to the scene translation or the integrator makes new GT cache keys."""
+    import hashlib
+    here = Path(__file__).parent
+    h = hashlib.sha256()
+    for name in ("mitsuba_gt.py", "_dropletpath.py"):
+        h.update((here / name).read_bytes())
+    return h.hexdigest()[:12]
+
+
 def register_dropletpath(mi) -> None:
     """The plugin (backends/_dropletpath.py) binds to the variant active when its module
     ran: another variant in the same process re-runs it."""
@@ -208,7 +220,8 @@ class MitsubaBackend(Backend):
 
     def cache_identity(self, settings):
         mi = _mi()
-        return {"mitsuba": mi.__version__, "variant": select_variant(settings["variant"])}
+        return {"mitsuba": mi.__version__, "variant": select_variant(settings["variant"]),
+                "translation": _translation_hash()}
 
     def prepare(self, scene: Scene, settings: dict) -> None:
         if settings["supersample"] != 1:
@@ -265,10 +278,12 @@ class MitsubaBackend(Backend):
         return {"type": "homogeneous", "sigma_t": {"type": "rgb", "value": (chi / scale).tolist()},
                 "scale": scale, "albedo": {"type": "rgb", "value": 0.0}}
 
-    def integrator_dict(self):
+    def integrator_dict(self, coverage=False):
+        register_dropletpath(self.mi)
+        if coverage:
+            return {"type": "dropletcoverage"}
         if self.s["integrator"] == "volpath":
             return {"type": "volpath", "max_depth": self.s["max_depth"]}
-        register_dropletpath(self.mi)
         chi = self.scene.material.absorption
         return {"type": "dropletpath", "max_depth": self.s["max_depth"],
                 "chi_r": float(chi[0]), "chi_g": float(chi[1]), "chi_b": float(chi[2])}
@@ -288,7 +303,8 @@ class MitsubaBackend(Backend):
     def scene_dict(self, coverage=False):
         """coverage=True: droplets as unit emitters over black, for pixel-coverage masks."""
         mi, scene = self.mi, self.scene
-        d = {"type": "scene", "sensor": self.sensor_dict(), "integrator": self.integrator_dict()}
+        d = {"type": "scene", "sensor": self.sensor_dict(),
+             "integrator": self.integrator_dict(coverage)}
         black = {"type": "diffuse", "reflectance": {"type": "rgb", "value": 0.0}}
         if not coverage:
             env = sun_envmap(scene)

@@ -309,9 +309,12 @@ def cmd_gt(a):
     summary["scene"] = scene.id
     output.write_json(out / "convergence.json", summary)
     state = "converged" if r["converged"] else "NOT converged (budget ran out)"
-    _emit(a, summary, f"{state}: {r['spp']} spp in {r['seconds']:.1f} s, noise floor "
-          f"{_num((r['floor'] or {}).get('ssim_droplets'))} (target {a.target}, estimator "
-          f"{a.estimator}) -> {out}")
+    fl = r["floor"] or {}
+    floor = (f"droplet-region noise floor {_num(fl['ssim_droplets'])}"
+             if fl.get("ssim_droplets") is not None else
+             f"no droplet covers a pixel: frame noise floor {_num(fl.get('ssim'))}")
+    _emit(a, summary, f"{state}: {r['spp']} spp in {r['seconds']:.1f} s, {floor} (target "
+          f"{a.target}, estimator {a.estimator}) -> {out}")
     return 0 if r["converged"] else 1
 
 

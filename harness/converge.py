@@ -145,8 +145,9 @@ def z_test(m1, v1, m2, v2, alpha=0.01, dof=None) -> dict:
 def converge(scene_spec, gt: dict, out_root: Path, target=0.98, shard_spp=16, max_spp=4096,
              time_budget_s=3600.0, estimator="mean", client=None, batch=None, progress=None,
              timeout_s=3600, base_seed=1000):
-    """Add shards (in batches: one per worker, doubling) until the droplet-region noise floor
-    of `estimator` reaches `target`, or max_spp / time_budget_s runs out."""
+    """Add shards (in rounds that double the samples) until the droplet-region noise floor
+    of `estimator` reaches `target`, or max_spp / time_budget_s runs out. A round is cut to
+    what the time left allows at the rate measured so far, so the budget holds."""
     t0 = time.perf_counter()
     dirs, mask, history = [], None, []
     n_next = batch or 4
@@ -154,6 +155,9 @@ def converge(scene_spec, gt: dict, out_root: Path, target=0.98, shard_spp=16, ma
     while True:
         have = len(dirs)
         want = min(n_next, max_spp // shard_spp - have)
+        if have:
+            elapsed = time.perf_counter() - t0
+            want = min(want, int((time_budget_s - elapsed) * have / elapsed))
         if want <= 0:
             break
         jobs = [shard_job(scene_spec, gt, base_seed + have + i, shard_spp, out_root,
@@ -190,13 +194,13 @@ def converge(scene_spec, gt: dict, out_root: Path, target=0.98, shard_spp=16, ma
 
 
 def local_client(workers: int | None = None, scheduler: str | None = None):
-    """A dask client: an existing scheduler, or a LocalCluster with one single-threaded
-    worker per core (each shard renders in its own process anyway)."""
-    from distributed import Client, LocalCluster
+    """A dask client: an existing scheduler, or a LocalCluster of `workers` single-threaded
+    workers (default: one per core) that the client owns, so closing it stops them. Each
+    task renders in its own process, and Dr.Jit's LLVM backend uses every core there: on a
+    CPU-only machine a second local worker buys nothing (measured: README)."""
     import os
+    from distributed import Client
     if scheduler:
         return Client(scheduler)
-    n = workers or os.cpu_count() or 1
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           dashboard_address=None)
-    return Client(cluster)
+    return Client(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
+                  processes=True, dashboard_address=None)

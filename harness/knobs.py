@@ -101,28 +101,30 @@ def write(rows, out: Path, scene) -> None:
 
 
 def plot(rows, path: Path) -> None:
+    """Three panels against roughness, one line per sun radius: variance, then mismatch."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     fig, ax = plt.subplots(1, 3, figsize=(13, 3.8))
-    for a in sorted({r["roughness"] for r in rows}):
-        sel = sorted((r for r in rows if r["roughness"] == a), key=lambda r: r["sun_deg"])
-        x = [r["sun_deg"] for r in sel]
-        ax[0].plot(x, [1 - r["floor_mean"] for r in sel], "o-", label=f"α {a:g}")
-        ax[1].plot(x, [1 - r["gl_ssim_mom"] for r in sel], "o-", label=f"α {a:g}")
-        ax[2].plot(x, [100 * abs(r["gl_mean_rel_diff"]) for r in sel], "o-", label=f"α {a:g}")
+    for r_sun in sorted({r["sun_deg"] for r in rows}):
+        sel = sorted((r for r in rows if r["sun_deg"] == r_sun), key=lambda r: r["roughness"])
+        x = [r["roughness"] for r in sel]
+        kw = {"marker": "o", "label": f"sun {r_sun:g}°", "alpha": 0.8}
+        ax[0].plot(x, [1 - r["floor_mean"] for r in sel], **kw)
+        ax[1].plot(x, [1 - r["gl_ssim_mean"] for r in sel], **kw)
+        ax[2].plot(x, [100 * r["gl_mean_rel_diff"] for r in sel], **kw)
     spp = rows[0]["spp"]
     for a_, t in zip(ax, (f"GT variance: 1 - noise floor SSIM (mean, {spp} spp)",
-                          "mismatch: 1 - SSIM(GL, GT median-of-means)",
-                          "mismatch: |GL - GT| droplet mean radiance, %")):
+                          "mismatch: 1 - SSIM(GL, GT mean)",
+                          "mismatch: GL - GT droplet mean radiance, %")):
         a_.set_xscale("log")
-        a_.set_yscale("log")
-        a_.set_xlabel("sun angular radius, degrees")
+        a_.set_xlabel("droplet roughness (GGX alpha)")
         a_.set_title(t, fontsize=9)
         a_.grid(alpha=0.3, which="both")
+    ax[2].axhline(0, color="gray", lw=0.8)
     ax[0].legend(fontsize=8)
     fig.tight_layout()
     buf = _io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
+    fig.savefig(buf, format="png", dpi=100)
     plt.close(fig)
     output.write_bytes(path, buf.getvalue())

@@ -113,9 +113,10 @@ def run_point(scene_spec: dict, settings: dict, point_dir: Path, gt: dict | None
             progress(backend, r)
         return r
 
-    gt_entries, conv = [], None
+    gt_entries, conv, floor = [], None, None
     if gt is not None and gt.get("target") is not None:
-        gt_entries, conv = converging_gt(scene_spec, gt, point_dir, timeout_s, progress, client)
+        gt_entries, conv, floor = converging_gt(scene_spec, gt, point_dir, timeout_s, progress,
+                                                client)
     elif gt is not None:
         base = {k: v for k, v in gt.items() if k != "seeds"}
         for seed in gt.get("seeds", (0, 1)):
@@ -123,7 +124,7 @@ def run_point(scene_spec: dict, settings: dict, point_dir: Path, gt: dict | None
     entries = {name: job(name, st, name) for name, st in settings.items() if name != GT}
     point = {"scene": scene_spec, "settings": settings, "gt": gt, "gt_entries": gt_entries,
              "entries": entries}
-    point.update(evaluate(point_dir, entries, gt_entries, conv and conv.pop("floor")))
+    point.update(evaluate(point_dir, entries, gt_entries, floor))
     point["gt_status"] = gt_status(gt, conv, point["noise_floor"]) if gt is not None else None
     output.write_json(done, point)
     return point
@@ -132,7 +133,8 @@ def run_point(scene_spec: dict, settings: dict, point_dir: Path, gt: dict | None
 def converging_gt(scene_spec, gt: dict, point_dir: Path, timeout_s, progress=None,
                   client=None):
     """The GT as shards until its noise floor reaches gt['target'] (harness.converge); the
-    estimate (mean or median-of-means) is written as an ordinary GT entry, 'gt'."""
+    estimate (mean or median-of-means) is written as an ordinary GT entry, 'gt'. Returns
+    ([entry], the convergence record, the floor between the shards' halves)."""
     from . import converge
     keys = ("target", "estimator", "shard_spp", "max_spp", "time_budget_s")
     mi = {k: v for k, v in gt.items() if k not in keys}
@@ -155,9 +157,8 @@ def converging_gt(scene_spec, gt: dict, point_dir: Path, timeout_s, progress=Non
         progress(GT, {**entry, "frame_ms": r["seconds"] * 1e3})
     conv = {k: r[k] for k in ("converged", "target", "estimator", "spp", "shards", "seconds",
                               "history", "standard_error")}
-    conv["floor"] = {k: r["floor"][k] for k in ("ssim", "ssim_droplets")} if r["floor"] \
-        else None
-    return [entry], conv
+    floor = {k: r["floor"][k] for k in ("ssim", "ssim_droplets")} if r["floor"] else None
+    return [entry], conv, floor
 
 
 def gt_status(gt: dict, conv: dict | None, floor: dict | None) -> dict:
@@ -173,10 +174,6 @@ def gt_status(gt: dict, conv: dict | None, floor: dict | None) -> dict:
             "floor_droplets": f, "converged": f is not None and f >= GT_TARGET}
 
 
-def _point_task(spec, settings, pdir, gt, timeout_s):
-    return run_point(spec, settings, pdir, gt, timeout_s)
-
-
 def run_points(plan, sweep_dir: Path, gt, timeout_s, client=None, done=None) -> list[dict]:
     """plan: (values, scene_spec, settings) per point. Points run one after another here, or
     as tasks on a dask `client` (a lost worker's point is retried; a finished point is
@@ -190,7 +187,7 @@ def run_points(plan, sweep_dir: Path, gt, timeout_s, client=None, done=None) -> 
                 done(point_id(values))
     else:
         from distributed import as_completed
-        futs = {client.submit(_point_task, spec, settings, str(pdir.resolve()), gt, timeout_s,
+        futs = {client.submit(run_point, spec, settings, str(pdir.resolve()), gt, timeout_s,
                               retries=2, pure=False): point_id(values)
                 for (values, spec, settings), pdir in zip(plan, dirs)}
         for f in as_completed(futs):

@@ -181,3 +181,18 @@ def test_report_renders_in_headless_chromium(tmp_path):
     from PIL import Image
     im = np.asarray(Image.open(shot).convert("L"), float)
     assert im.std() > 10          # not a blank page
+
+
+@pytest.mark.slow
+def test_sweep_points_on_a_local_cluster_match_a_serial_sweep(tmp_path):
+    args = ["--quiet", "sweep", "tire-spray", *TINY, "--no-gt", "--backend", "gl-tess",
+            "--grid", "lod_px=0.5,2", "--results", tmp_path]
+    assert run_cli(*args, "--name", "serial").returncode == 0
+    p = run_cli(*args, "--name", "dask", "--workers", "2")
+    assert p.returncode == 0, p.stderr
+    for pid in ("lod_px=0.5", "lod_px=2"):
+        a = np.load(tmp_path / "serial" / "points" / pid / "gl-tess" / "image.npy")
+        b = np.load(tmp_path / "dask" / "points" / pid / "gl-tess" / "image.npy")
+        assert np.array_equal(a, b), pid
+    sw = json.loads((tmp_path / "dask" / "sweep.json").read_text())
+    assert [p["values"]["lod_px"] for p in sw["points"]] == [0.5, 2.0]

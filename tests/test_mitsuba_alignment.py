@@ -147,3 +147,20 @@ def test_render_cli_and_gt_cache(tmp_path):
     assert np.array_equal(np.load(tmp_path / "again" / "image.npy"), img)
     p = run_cli(*args[:-3], "spp=5", "--out", tmp_path / "other")   # other settings: a miss
     assert json.loads((tmp_path / "other" / "run.json").read_text())["cache_hit"] is False
+
+
+def test_a_droplet_cut_by_the_near_plane_covers_and_absorbs():
+    """Camera rays that start inside a droplet (near plane through it) see it from behind:
+    it still counts as coverage, and the first segment is absorbed like any other."""
+    scene = generate("hard-cases", 1, 0, (32, 18), {"case": "near-plane"})
+    clear = dc.replace(scene, material=dc.replace(scene.material, absorption=(0.0, 0.0, 0.0)))
+    out = {}
+    for name, sc in (("absorbing", scene), ("clear", clear)):
+        b = MitsubaBackend()
+        b.prepare(sc, b.settings({"spp": 16}))
+        out[name] = b.render().image
+        cov = b.render_coverage(16)
+        b.close()
+    assert cov.min() > 0.99                         # the droplet fills the whole frame
+    red = out["absorbing"][..., 0].mean() / out["clear"][..., 0].mean()
+    assert red < 0.3, red                           # chi_r = 20/m over ~0.2 m: T ~ 0.02
