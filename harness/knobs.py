@@ -14,15 +14,15 @@ The sun radius does not change the GL image (delta light); roughness changes bot
 from __future__ import annotations
 
 import csv
-import json
 import dataclasses as dc
+import json
 import io as _io
 import time
 from pathlib import Path
 
 import numpy as np
 
-from scenes import io as scene_io
+from scenes import InputError, io as scene_io
 from . import converge, fingerprint, isolate, metrics, output
 
 
@@ -32,7 +32,7 @@ def knob_scene(scene, sun_deg: float, roughness: float):
 
 
 def _region_mean(img, mask):
-    return float(img[mask].mean()) if mask is not None and mask.any() else float(img.mean())
+    return float(img[mask].mean())
 
 
 def measure_point(scene, out: Path, shards=12, shard_spp=32, gt=None, gl="gl-tess",
@@ -47,6 +47,9 @@ def measure_point(scene, out: Path, shards=12, shard_spp=32, gt=None, gl="gl-tes
     dirs = converge.run_shards(jobs, client, timeout_s)
     gt_s = time.perf_counter() - t0
     mask = metrics.droplet_mask(np.load(Path(dirs[0]) / "coverage.npy"))
+    if not mask.any():
+        raise InputError("scene", "no droplet covers a pixel of the coverage render, so there "
+                         "is no droplet region to measure; raise --resolution or move closer")
     s = converge.load(dirs)
     mean = s.mean(axis=0)
     mom = converge.median_of_means(s)

@@ -191,3 +191,10 @@ def test_knobs_measure_variance_and_mismatch(tmp_path, need_gl):
 def test_knobs_bad_list_is_one_line_exit_2(tmp_path):
     p = run_cli("knobs", "--sun", "0.5,-1", "hard-cases", "--results", tmp_path)
     assert p.returncode == 2 and p.stderr.count("\n") == 1 and "--sun" in p.stderr
+
+
+def test_knobs_without_a_droplet_region_say_so(tmp_path, need_gl):
+    p = run_cli("knobs", "hard-cases:subpixel-far", "--particles", "3", "--resolution", "48x27",
+                "--sun", "0.5", "--roughness", "0.02", "--shards", "2", "--shard-spp", "2",
+                "--results", tmp_path)
+    assert p.returncode == 2 and "no droplet region" in p.stderr and "Traceback" not in p.stderr
