@@ -95,8 +95,29 @@ def _gt_settings(a):
                              f"{a.gt_target}")
         return {"target": a.gt_target, "estimator": a.gt_estimator, "shard_spp": a.gt_spp,
                 "max_spp": a.gt_max_spp, "time_budget_s": a.gt_time_budget,
+                **({"resources": _resources(a)} if _resources(a) else {}),
                 **_settings(a.gt_set)}
     return {"spp": a.gt_spp, "seeds": [0, 1], **_settings(a.gt_set)}
+
+
+def _resources(a) -> dict | None:
+    """--task-resources GPU=1,MEM=2 -> {'GPU': 1.0, 'MEM': 2.0}: dask worker resources each
+    task asks for, so shards run only on workers started with them."""
+    text = getattr(a, "task_resources", None)
+    if not text:
+        return None
+    out = {}
+    for kv in text.split(","):
+        k, sep, v = kv.partition("=")
+        try:
+            out[k.strip()] = float(v)
+        except ValueError:
+            raise InputError("--task-resources", f"expected NAME=AMOUNT[,...], e.g. GPU=1; got "
+                             f"{text!r}") from None
+        if not sep or not k.strip() or out[k.strip()] <= 0:
+            raise InputError("--task-resources", f"expected NAME=AMOUNT[,...], e.g. GPU=1; got "
+                             f"{text!r}")
+    return out
 
 
 def _client(a):
@@ -220,7 +241,8 @@ def cmd_sweep(a):
     client = _client(a)
     try:
         points = runs.run_points(plan, sweep_dir, gt, a.timeout, client,
-                                 lambda pid: (bar.set_postfix_str(pid), bar.update()))
+                                 lambda pid: (bar.set_postfix_str(pid), bar.update()),
+                                 _resources(a))
     finally:
         bar.close()
         if client is not None:
@@ -294,7 +316,8 @@ def cmd_gt(a):
                   f"{_num(h['ssim_droplets_mom'])})", file=sys.stderr)
     try:
         r = converge.converge(spec, gt, out / "shards", a.target, a.shard_spp, a.max_spp,
-                              a.time_budget, a.estimator, client, progress=progress)
+                              a.time_budget, a.estimator, client, progress=progress,
+                              resources=_resources(a))
     finally:
         if client is not None:
             client.close()
@@ -345,7 +368,8 @@ def cmd_knobs(a):
                   f"{row['gl_ssim_mom']:.3f}, mean radiance {100 * row['gl_mean_rel_diff']:+.1f} "
                   f"%  ({row['gt_seconds']:.0f} s)", file=sys.stderr)
     try:
-        rows = knobs.measure(scene, suns, roughs, out / "points", progress, shards=a.shards,
+        rows = knobs.measure(scene, suns, roughs, out / "points", progress,
+                             resources=_resources(a), shards=a.shards,
                              shard_spp=a.shard_spp, gt=_settings(a.gt_set), client=client)
     finally:
         if client is not None:
@@ -420,6 +444,9 @@ def build_parser():
                        "(run) or whole points (sweep) run on them; concurrent renders share "
                        "the machine, so their timings are not comparable")
         x.add_argument("--scheduler", help="an existing dask scheduler, tcp://HOST:PORT")
+        x.add_argument("--task-resources", metavar="NAME=N[,...]", help="dask worker "
+                       "resources every task asks for, e.g. GPU=1: only workers started with "
+                       "`--resources GPU=1` take them")
         x.add_argument("--gt-set", action="append", metavar="KEY=VALUE",
                        help="other ground-truth (mitsuba) settings")
         x.add_argument("--no-gt", action="store_true", help="skip the ground truth")
@@ -474,6 +501,8 @@ def build_parser():
     g.add_argument("--workers", type=int, help="dask LocalCluster workers (default: none, "
                    "shards run one after another here)")
     g.add_argument("--scheduler", help="an existing dask scheduler, tcp://HOST:PORT")
+    g.add_argument("--task-resources", metavar="NAME=N[,...]",
+                   help="dask worker resources every shard task asks for, e.g. GPU=1")
     g.add_argument("--gt-set", action="append", metavar="KEY=VALUE")
     g.add_argument("--results", default=str(RESULTS))
     g.add_argument("--name")
@@ -488,6 +517,8 @@ def build_parser():
     k.add_argument("--shard-spp", type=int, default=32)
     k.add_argument("--workers", type=int, help="dask LocalCluster workers")
     k.add_argument("--scheduler", help="an existing dask scheduler, tcp://HOST:PORT")
+    k.add_argument("--task-resources", metavar="NAME=N[,...]",
+                   help="dask worker resources every shard task asks for, e.g. GPU=1")
     k.add_argument("--gt-set", action="append", metavar="KEY=VALUE")
     k.add_argument("--results", default=str(RESULTS))
     k.add_argument("--name")

@@ -56,15 +56,28 @@ def _run(job, timeout_s) -> list[str]:
     return [sh["out"] for sh in job["shards"]] if "shards" in job else [job["out"]]
 
 
-def workers(client) -> int:
-    return max(1, len(client.scheduler_info().get("workers", {}))) if client else 1
+def workers(client, resources: dict | None = None) -> int:
+    """How many of the cluster's workers can take a task that asks for `resources` (dask
+    worker resources, e.g. {'GPU': 1} for workers started with --resources GPU=1)."""
+    if client is None:
+        return 1
+    ws = client.scheduler_info().get("workers", {}).values()
+    n = sum(all(w.get("resources", {}).get(k, 0) >= v for k, v in (resources or {}).items())
+            for w in ws)
+    if resources and not n:
+        from scenes import InputError
+        want = ",".join(f"{k}={v:g}" for k, v in resources.items())
+        raise InputError("--task-resources", f"no worker of the cluster offers {want}; start "
+                         f"workers with `dask worker SCHEDULER --resources \"{want}\"`")
+    return max(1, n)
 
 
-def run_shards(jobs, client=None, timeout_s=3600, progress=None) -> list[str]:
-    """Run shard jobs here (one batch) or as dask tasks (a batch per worker; a lost worker's
-    batch is retried, its finished shards come back from the cache); returns their folders,
-    in the order of `jobs`."""
-    batches = batch(jobs, workers(client))
+def run_shards(jobs, client=None, timeout_s=3600, progress=None,
+               resources: dict | None = None) -> list[str]:
+    """Run shard jobs here (one batch) or as dask tasks (a batch per worker that offers
+    `resources`; a lost worker's batch is retried, its finished shards come back from the
+    cache); returns their folders, in the order of `jobs`."""
+    batches = batch(jobs, workers(client, resources))
     done = 0
     if client is None:
         for b in batches:
@@ -73,7 +86,8 @@ def run_shards(jobs, client=None, timeout_s=3600, progress=None) -> list[str]:
                 progress(done, len(jobs))
     else:
         from distributed import as_completed
-        futs = [client.submit(_run, b, timeout_s, retries=3, pure=False) for b in batches]
+        futs = [client.submit(_run, b, timeout_s, retries=3, pure=False, resources=resources)
+                for b in batches]
         for f in as_completed(futs):
             done += len(f.result())
             if progress:
@@ -144,7 +158,7 @@ def z_test(m1, v1, m2, v2, alpha=0.01, dof=None) -> dict:
 
 def converge(scene_spec, gt: dict, out_root: Path, target=0.98, shard_spp=16, max_spp=4096,
              time_budget_s=3600.0, estimator="mean", client=None, batch=None, progress=None,
-             timeout_s=3600, base_seed=1000):
+             timeout_s=3600, base_seed=1000, resources=None):
     """Add shards (in rounds that double the samples) until the droplet-region noise floor
     of `estimator` reaches `target`, or max_spp / time_budget_s runs out. A round is cut to
     what the time left allows at the rate measured so far, so the budget holds."""
@@ -162,7 +176,7 @@ def converge(scene_spec, gt: dict, out_root: Path, target=0.98, shard_spp=16, ma
             break
         jobs = [shard_job(scene_spec, gt, base_seed + have + i, shard_spp, out_root,
                           coverage=have + i == 0) for i in range(want)]
-        dirs += run_shards(jobs, client, timeout_s)
+        dirs += run_shards(jobs, client, timeout_s, resources=resources)
         if mask is None:
             cov = Path(dirs[0]) / "coverage.npy"
             mask = metrics.droplet_mask(np.load(cov)) if cov.exists() else None

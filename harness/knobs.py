@@ -36,7 +36,7 @@ def _region_mean(img, mask):
 
 
 def measure_point(scene, out: Path, shards=12, shard_spp=32, gt=None, gl="gl-tess",
-                  client=None, timeout_s=3600) -> dict:
+                  client=None, timeout_s=3600, resources=None) -> dict:
     out = Path(out)
     toml, _ = scene_io.save(scene, out / "scene.toml")
     spec = {"scene": str(toml)}
@@ -44,7 +44,7 @@ def measure_point(scene, out: Path, shards=12, shard_spp=32, gt=None, gl="gl-tes
     t0 = time.perf_counter()
     jobs = [converge.shard_job(spec, gt, 1000 + i, shard_spp, out / "gt", coverage=i == 0)
             for i in range(shards)]
-    dirs = converge.run_shards(jobs, client, timeout_s)
+    dirs = converge.run_shards(jobs, client, timeout_s, resources=resources)
     gt_s = time.perf_counter() - t0
     mask = metrics.droplet_mask(np.load(Path(dirs[0]) / "coverage.npy"))
     if not mask.any():

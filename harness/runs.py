@@ -136,12 +136,12 @@ def converging_gt(scene_spec, gt: dict, point_dir: Path, timeout_s, progress=Non
     estimate (mean or median-of-means) is written as an ordinary GT entry, 'gt'. Returns
     ([entry], the convergence record, the floor between the shards' halves)."""
     from . import converge
-    keys = ("target", "estimator", "shard_spp", "max_spp", "time_budget_s")
+    keys = ("target", "estimator", "shard_spp", "max_spp", "time_budget_s", "resources")
     mi = {k: v for k, v in gt.items() if k not in keys}
     r = converge.converge(scene_spec, mi, Path(point_dir) / "gt-shards", gt["target"],
                           gt.get("shard_spp", 16), gt.get("max_spp", 4096),
                           gt.get("time_budget_s", 3600.0), gt.get("estimator", "mean"),
-                          client=client, timeout_s=timeout_s)
+                          client=client, timeout_s=timeout_s, resources=gt.get("resources"))
     d = Path(point_dir) / "gt"
     est = r["mean"] if r["estimator"] == "mean" else r["median_of_means"]
     output.write_npy(d / "image.npy", est.astype(np.float32))
@@ -174,7 +174,8 @@ def gt_status(gt: dict, conv: dict | None, floor: dict | None) -> dict:
             "floor_droplets": f, "converged": f is not None and f >= GT_TARGET}
 
 
-def run_points(plan, sweep_dir: Path, gt, timeout_s, client=None, done=None) -> list[dict]:
+def run_points(plan, sweep_dir: Path, gt, timeout_s, client=None, done=None,
+               resources=None) -> list[dict]:
     """plan: (values, scene_spec, settings) per point. Points run one after another here, or
     as tasks on a dask `client` (a lost worker's point is retried; a finished point is
     skipped by its point.json either way). Returns the points in plan order."""
@@ -187,8 +188,10 @@ def run_points(plan, sweep_dir: Path, gt, timeout_s, client=None, done=None) -> 
                 done(point_id(values))
     else:
         from distributed import as_completed
+        from .converge import workers
+        workers(client, resources)                   # a cluster that cannot run them: say so
         futs = {client.submit(run_point, spec, settings, str(pdir.resolve()), gt, timeout_s,
-                              retries=2, pure=False): point_id(values)
+                              retries=2, pure=False, resources=resources): point_id(values)
                 for (values, spec, settings), pdir in zip(plan, dirs)}
         for f in as_completed(futs):
             if done:

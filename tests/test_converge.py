@@ -198,3 +198,33 @@ def test_knobs_without_a_droplet_region_say_so(tmp_path, need_gl):
                 "--sun", "0.5", "--roughness", "0.02", "--shards", "2", "--shard-spp", "2",
                 "--results", tmp_path)
     assert p.returncode == 2 and "no droplet region" in p.stderr and "Traceback" not in p.stderr
+
+
+@pytest.mark.slow
+def test_shards_go_only_to_workers_with_the_asked_resources(tmp_path):
+    from distributed import Client
+    from scenes import InputError
+    jobs = [cv.shard_job(SPEC, GT, s, 4, tmp_path / "r") for s in range(800, 803)]
+    plain = cv.local_client(workers=1)
+    try:
+        with pytest.raises(InputError, match="GPU=1"):         # nobody offers it: said so
+            cv.run_shards(jobs, plain, resources={"GPU": 1})
+    finally:
+        plain.close()
+    gpu = Client(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                 resources={"GPU": 1})
+    try:
+        assert cv.workers(gpu, {"GPU": 1}) == 2
+        with pytest.raises(InputError):
+            cv.workers(gpu, {"GPU": 2})                            # each offers one only
+        dirs = cv.run_shards(jobs, gpu, resources={"GPU": 1})
+        assert all((tmp_path / "r" / f"shard-{s}" / "image.npy").exists() for s in range(800, 803))
+        assert len(dirs) == 3
+    finally:
+        gpu.close()
+
+
+def test_bad_task_resources_are_one_line_exit_2(tmp_path):
+    p = run_cli("gt", "hard-cases", "--resolution", "32x18", "--task-resources", "GPU",
+                "--results", tmp_path)
+    assert p.returncode == 2 and p.stderr.count("\n") == 1 and "--task-resources" in p.stderr
