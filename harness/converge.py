@@ -157,14 +157,14 @@ def z_test(m1, v1, m2, v2, alpha=0.01, dof=None) -> dict:
 
 
 def converge(scene_spec, gt: dict, out_root: Path, target=0.98, shard_spp=16, max_spp=4096,
-             time_budget_s=3600.0, estimator="mean", client=None, batch=None, progress=None,
-             timeout_s=3600, base_seed=1000, resources=None):
+             time_budget_s=3600.0, estimator="mean", client=None, first_round=None,
+             progress=None, timeout_s=3600, base_seed=1000, resources=None):
     """Add shards (in rounds that double the samples) until the droplet-region noise floor
     of `estimator` reaches `target`, or max_spp / time_budget_s runs out. A round is cut to
     what the time left allows at the rate measured so far, so the budget holds."""
     t0 = time.perf_counter()
     dirs, mask, history = [], None, []
-    n_next = batch or 4
+    n_next = first_round or 4         # shards in the first round
     reached = False
     while True:
         have = len(dirs)

@@ -37,11 +37,11 @@ def test_shards_equal_one_render_in_distribution(tmp_path):
 
 
 def test_convergence_stops_at_the_target(tmp_path):
-    r = cv.converge(SPEC, GT, tmp_path, target=0.9, shard_spp=4, max_spp=1024, batch=2)
+    r = cv.converge(SPEC, GT, tmp_path, target=0.9, shard_spp=4, max_spp=1024, first_round=2)
     assert r["converged"] and r["floor"]["ssim_droplets"] >= 0.9
     if len(r["history"]) > 1:                                    # not far past it: the round
         assert r["history"][-2]["ssim_droplets"] < 0.9           # before was still below
-    r2 = cv.converge(SPEC, GT, tmp_path / "b", target=0.99999, shard_spp=4, max_spp=16, batch=2)
+    r2 = cv.converge(SPEC, GT, tmp_path / "b", target=0.99999, shard_spp=4, max_spp=16, first_round=2)
     assert not r2["converged"] and r2["spp"] == 16               # budget ran out: said so
 
 
