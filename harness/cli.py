@@ -4,6 +4,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from contextlib import contextmanager
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -120,10 +121,18 @@ def _resources(a) -> dict | None:
     return out
 
 
-def _client(a):
+@contextmanager
+def _cluster(a, wanted=True):
+    """The dask client of --workers / --scheduler (None without them, or when not wanted),
+    closed on the way out."""
     from . import converge
-    return converge.local_client(a.workers, a.scheduler) if (a.workers or a.scheduler) \
-        else None
+    client = converge.local_client(a.workers, a.scheduler) \
+        if wanted and (a.workers or a.scheduler) else None
+    try:
+        yield client
+    finally:
+        if client is not None:
+            client.close()
 
 
 def _scene_spec(a, scene):
@@ -167,13 +176,9 @@ def cmd_run(a):
     run_dir = Path(a.results) / (a.name or f"{scene.name.replace(':', '_')}-{stamp}")
     if not a.quiet and not a.json:
         print(f"run {run_dir}: {scene.id}", file=sys.stderr)
-    client = _client(a) if gt and gt.get("target") else None
-    try:
+    with _cluster(a, wanted=bool(gt and gt.get("target"))) as client:
         point = runs.run_point(_scene_spec(a, scene), settings, run_dir, gt, a.timeout,
                                _progress(a), client)
-    finally:
-        if client is not None:
-            client.close()
     for n, why in unavailable.items():
         point["entries"][n] = {"status": "unavailable", "reason": why, "backend": n}
     summary = {**_machine_summary(scene), "point": point}
@@ -238,15 +243,10 @@ def cmd_sweep(a):
                                              list(base_scene.camera.resolution))}
         plan.append((values, spec, runs.split_settings(sets, classes)))
     bar = tqdm(total=len(plan), desc=name, unit="point", disable=a.quiet or a.json)
-    client = _client(a)
-    try:
+    with bar, _cluster(a) as client:
         points = runs.run_points(plan, sweep_dir, gt, a.timeout, client,
                                  lambda pid: (bar.set_postfix_str(pid), bar.update()),
                                  _resources(a))
-    finally:
-        bar.close()
-        if client is not None:
-            client.close()
     scene = scene_from_arg(a.scene, a.particles, a.seed, tuple(base_scene.camera.resolution))
     summary = {**_machine_summary(scene), "grid": grid, "points": points}
     output.write_json(sweep_dir / "sweep.json", summary)
@@ -306,7 +306,6 @@ def cmd_gt(a):
     spec = _scene_spec(a, scene)
     gt = {"max_depth": 32, **_settings(a.gt_set)}
     out = Path(a.results) / (a.name or f"gt-{scene.name.replace(':', '_')}-{scene.count}")
-    client = _client(a)
 
     def progress(h):
         if not (a.quiet or a.json):
@@ -314,13 +313,10 @@ def cmd_gt(a):
                   f"{_num(h['ssim'])} frame, {_num(h['ssim_droplets'])} droplets (mean "
                   f"{_num(h['ssim_droplets_mean'])}, median-of-means "
                   f"{_num(h['ssim_droplets_mom'])})", file=sys.stderr)
-    try:
+    with _cluster(a) as client:
         r = converge.converge(spec, gt, out / "shards", a.target, a.shard_spp, a.max_spp,
                               a.time_budget, a.estimator, client, progress=progress,
                               resources=_resources(a))
-    finally:
-        if client is not None:
-            client.close()
     output.write_npy(out / "mean.npy", r["mean"].astype(np.float32))
     output.write_npy(out / "variance.npy", r["variance"].astype(np.float32))
     output.write_png(out / "mean.png", tonemap(r["mean"]))
@@ -357,9 +353,9 @@ def cmd_knobs(a):
     suns, roughs = _floats("--sun", a.sun), _floats("--roughness", a.roughness)
     scene = _scene(a)
     for r in roughs:          # validate every point before any render
-        knobs.knob_scene(scene, suns[0], r)
+        for sun in suns:
+            knobs.knob_scene(scene, sun, r)
     out = Path(a.results) / (a.name or f"knobs-{scene.name.replace(':', '_')}-{scene.count}")
-    client = _client(a)
 
     def progress(row):
         if not (a.quiet or a.json):
@@ -367,13 +363,10 @@ def cmd_knobs(a):
                   f"{row['floor_mean']:.3f} mean / {row['floor_mom']:.3f} MoM; GL vs GT SSIM "
                   f"{row['gl_ssim_mom']:.3f}, mean radiance {100 * row['gl_mean_rel_diff']:+.1f} "
                   f"%  ({row['gt_seconds']:.0f} s)", file=sys.stderr)
-    try:
+    with _cluster(a) as client:
         rows = knobs.measure(scene, suns, roughs, out / "points", progress,
                              resources=_resources(a), shards=a.shards,
                              shard_spp=a.shard_spp, gt=_settings(a.gt_set), client=client)
-    finally:
-        if client is not None:
-            client.close()
     knobs.write(rows, out, scene)
     _emit(a, {"rows": rows, "out": str(out)}, f"{len(rows)} points -> {out}/knobs.csv, "
           "knobs.png")
