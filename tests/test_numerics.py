@@ -78,6 +78,10 @@ def test_no_false_roots(ev, n):
 @given(n=st.floats(nm.N_MIN, nm.N_MAX), psi=st.floats(0, math.pi))
 def test_property_matches_float64(ev, n, psi):
     n32, p32 = float(np.float32(n)), np.float32(psi)
+    if p32 < np.finfo(np.float32).tiny:
+        # GLSL lets every operation flush subnormals to zero, so on a subnormal psi the device's
+        # result is undefined (llvmpipe flushes some operations and not others): give it 0
+        p32 = np.float32(0)
     out = ev.entry(n32, np.array([p32]))
     a, side, cnt = nm.ref_entry(n32, np.array([float(p32)]))
     t = out["t"][0]
