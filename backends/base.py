@@ -41,10 +41,10 @@ class Option:
         try:
             v = float(value)
             if self.kind is int:
-                if v != int(v):
+                if not math.isfinite(v) or v != int(v):
                     raise ValueError
                 v = int(v)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             raise InputError(name, f"expected {'an integer' if self.kind is int else 'a number'}"
                              f", got {value!r}") from None
         if not (self.lo <= v <= self.hi) or (isinstance(v, float) and not math.isfinite(v)):

@@ -3,9 +3,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
+import signal
 import sys
 from contextlib import contextmanager
-from datetime import datetime, timezone
 from pathlib import Path
 
 import numpy as np
@@ -15,11 +16,48 @@ from scenes import InputError
 RESULTS = Path("results")
 
 
+class Parser(argparse.ArgumentParser):
+    """argparse with the house error format: one line, exit status 2."""
+
+    def error(self, message):
+        print(f"error: {self.prog}: {message} (see --help)", file=sys.stderr)
+        sys.exit(2)
+
+
+def _number(kind, lo=-math.inf, hi=math.inf, lo_open=False, what=None):
+    """An argparse type: a finite int/float in [lo, hi] (or (lo, hi])."""
+    def parse(text):
+        try:
+            x = float(text)
+            if not math.isfinite(x):
+                raise ValueError
+            if kind is int:
+                if x != int(x):
+                    raise ValueError
+                x = int(x)
+        except (ValueError, OverflowError):
+            want = "an integer" if kind is int else "a number"
+            raise argparse.ArgumentTypeError(f"expected {want}, got {text!r}") from None
+        if x < lo or x > hi or (lo_open and x == lo):
+            rng = what or f"{'(' if lo_open else '['}{lo:g}, {hi:g}]"
+            raise argparse.ArgumentTypeError(f"must be {rng}, got {text}")
+        return x
+    return parse
+
+
+POSITIVE_INT = _number(int, 1, 2**31 - 1, what="a positive integer")
+SEED = _number(int, 0, 2**63 - 1, what="a non-negative integer")
+SECONDS = _number(float, 0, 1e9, lo_open=True, what="a positive number of seconds")
+FRACTION = _number(float, 0, 1, lo_open=True, what="in (0, 1), e.g. 0.98")
+
+
 def _scene_args(p):
     p.add_argument("scene", help="preset name (tire-spray, rain, cloud, vof, "
                    "hard-cases:CASE) or a .toml scene file")
-    p.add_argument("--particles", type=int, help="droplet count (presets)")
-    p.add_argument("--seed", type=int, help="generator seed (presets)")
+    p.add_argument("--particles", type=POSITIVE_INT, help="droplet count (presets, or a scene "
+                   "file's generator)")
+    p.add_argument("--seed", type=SEED, help="generator seed (presets, or a scene file's "
+                   "generator)")
     p.add_argument("--resolution", help="WIDTHxHEIGHT, e.g. 640x360")
 
 
@@ -65,18 +103,21 @@ def cmd_scene_new(a):
 
 
 def cmd_render(a):
-    from . import render_job
+    from . import folders, render_job
     from backends.base import load_backend
     cls = load_backend(a.backend)
     ok, why = cls.available()
     if not ok:
         print(f"error: backend {a.backend} is not available here: {why}", file=sys.stderr)
         return 3
-    res = _scene(a)         # validate the scene in this process first: clean errors
-    job = {"scene": a.scene, "particles": a.particles, "seed": a.seed,
-           "resolution": list(res.camera.resolution), "backend": a.backend,
-           "settings": _settings(a.set), "out": a.out}
-    cls().settings(job["settings"])
+    from scenes.io import freeze
+    scene = _scene(a)
+    settings = _settings(a.set)
+    cls().settings(settings)                 # validate before any work
+    out = Path(a.out)
+    folders.writable(out, "--out")
+    job = {"scene": str(freeze(scene, out).resolve()), "scene_id": scene.id,
+           "backend": a.backend, "settings": settings, "out": str(out)}
     r = render_job.run(job)
     if r.get("cache_hit"):
         text = f"{a.backend}: {r['scene']['id']}  GT cache hit ({r['cached_from']}) -> {a.out}/"
@@ -88,17 +129,25 @@ def cmd_render(a):
 
 
 def _gt_settings(a):
+    """The ground-truth request, every value checked now (not after the renders)."""
     if a.no_gt:
         return None
+    from backends.base import load_backend
+    from . import runs
+    extra = _settings(a.gt_set)
+    load_backend(runs.GT)().settings({"spp": a.gt_spp, **extra})
     if a.gt_target is not None:
-        if not 0 < a.gt_target < 1:
-            raise InputError("--gt-target", f"a droplet-region SSIM in (0, 1), e.g. 0.98; got "
-                             f"{a.gt_target}")
+        for k in ("spp", "seed"):
+            if k in extra:
+                raise InputError(f"--gt-set {k}", "shards set their own spp and seeds: use "
+                                 "--gt-spp (per shard) and --gt-max-spp")
+        if a.gt_max_spp < a.gt_spp:
+            raise InputError("--gt-max-spp", f"must be at least --gt-spp ({a.gt_spp}), got "
+                             f"{a.gt_max_spp}")
         return {"target": a.gt_target, "estimator": a.gt_estimator, "shard_spp": a.gt_spp,
                 "max_spp": a.gt_max_spp, "time_budget_s": a.gt_time_budget,
-                **({"resources": _resources(a)} if _resources(a) else {}),
-                **_settings(a.gt_set)}
-    return {"spp": a.gt_spp, "seeds": [0, 1], **_settings(a.gt_set)}
+                **({"resources": _resources(a)} if _resources(a) else {}), **extra}
+    return {"spp": a.gt_spp, "seeds": [0, 1], **extra}
 
 
 def _resources(a) -> dict | None:
@@ -135,18 +184,20 @@ def _cluster(a, wanted=True):
             client.close()
 
 
-def _scene_spec(a, scene):
-    return {"scene": a.scene, "particles": a.particles, "seed": a.seed,
-            "resolution": list(scene.camera.resolution)}
-
-
 def _progress(a):
     if a.quiet or a.json:
         return None
-    return lambda backend, r: print(
-        f"  {backend:12s} " + ("cache hit" if r.get("cache_hit") else
-                               f"{r['frame_ms']:.1f} ms/frame" if r["status"] == "ok"
-                               else f"{r['status']}: {r.get('reason', '')}"), file=sys.stderr)
+    def say(backend, r):
+        if r["status"] != "ok":
+            text = f"{r['status']}: {r.get('reason', '')}"
+        elif r.get("cache_hit"):
+            text = "cache hit"
+        elif r.get("shards"):
+            text = f"{r['shards']} shards, {r['settings']['spp']} spp in {r['seconds']:.1f} s"
+        else:
+            text = f"{r['frame_ms']:.1f} ms/frame"
+        print(f"  {backend:12s} {text}", file=sys.stderr)
+    return say
 
 
 def _machine_summary(scene):
@@ -154,6 +205,15 @@ def _machine_summary(scene):
     return {"scene": {"id": scene.id, "name": scene.name, "droplets": scene.count,
                       "resolution": list(scene.camera.resolution), "source": scene.source},
             "machine": fingerprint.machine()}
+
+
+def _run_folder(a, scene) -> Path:
+    """--results/--name, or a new folder named after the scene and the time."""
+    from . import folders
+    results = folders.writable(Path(a.results))
+    if a.name:
+        return results / folders.check_name(a.name)
+    return folders.fresh(results, scene.name)
 
 
 def cmd_run(a):
@@ -167,18 +227,21 @@ def cmd_run(a):
     unavailable = {n: why for n, (ok, why) in probes.items() if not ok}
     settings = runs.split_settings(_settings(a.set), avail)
     gt = _gt_settings(a)
+    _resources(a)
     if gt is not None:
         ok, why = registry_available(runs.GT)
         if not ok:
             print(f"warning: no ground truth ({why}); errors are not measured", file=sys.stderr)
             gt = None
-    stamp = datetime.now(timezone.utc).strftime("%Y%m%d-%H%M%S")
-    run_dir = Path(a.results) / (a.name or f"{scene.name.replace(':', '_')}-{stamp}")
+    config = runs.config_id(scene.id, runs.effective_settings(settings, avail), gt)
+    run_dir = _run_folder(a, scene)
+    old = runs.claim(run_dir, scene, config)
     if not a.quiet and not a.json:
-        print(f"run {run_dir}: {scene.id}", file=sys.stderr)
+        print(f"run {run_dir}: {scene.id}" + (" (resumed)" if old else ""), file=sys.stderr)
     with _cluster(a, wanted=bool(gt and gt.get("target"))) as client:
-        point = runs.run_point(_scene_spec(a, scene), settings, run_dir, gt, a.timeout,
-                               _progress(a), client)
+        point = runs.run_point(runs.scene_ref(run_dir, scene), settings, run_dir, gt,
+                               a.timeout, _progress(a), client, config=config, old=old)
+    point["dir"] = "."
     for n, why in unavailable.items():
         point["entries"][n] = {"status": "unavailable", "reason": why, "backend": n}
     summary = {**_machine_summary(scene), "point": point}
@@ -216,39 +279,49 @@ def registry_available(name):
 def cmd_sweep(a):
     from tqdm import tqdm
     from scenes.io import scene_from_arg
-    from . import output, report, runs
+    from . import folders, output, report, runs
     grid = runs.parse_grid(a.grid)
     if not grid:
-        raise InputError("--grid", "give at least one, e.g. --grid 'lod_px=0.25,0.5,1'")
+        raise InputError("--grid", "give at least one, e.g. --grid 'lod_px=0.5,1,2'")
     classes = {n: c for n, c in runs.backend_classes(a.backend).items()
                if n != runs.GT and c.available()[0]}
     if not classes:
         raise InputError("--backend", "no available backend to sweep")
     base_sets = _settings(a.set)
     gt = _gt_settings(a)
+    resources = _resources(a)
     if gt is not None and not registry_available(runs.GT)[0]:
         gt = None
-    name = a.name or runs.sweep_name(a.scene, grid, classes, base_sets)
-    sweep_dir = Path(a.results) / name
     base_scene = _scene(a)
-    specs = list(runs.sweep_points(grid))
-    # validate every point before rendering any
-    plan = []
-    for values in specs:
-        scene_vals = {k: v for k, v in values.items() if k in runs.SCENE_KEYS}
+    results = folders.writable(Path(a.results))
+    name = folders.check_name(a.name) if a.name else \
+        runs.sweep_name(base_scene, grid, classes, base_sets, gt)
+    sweep_dir = results / name
+    # every point's scene and settings are built and checked before any is rendered
+    scenes, todo = {}, []
+    for values in runs.sweep_points(grid):
+        sv = {k: values.get(k) for k in runs.SCENE_KEYS}
+        key = (sv["particles"] or a.particles, a.seed if sv["seed"] is None else sv["seed"],
+               tuple(sv["resolution"] or base_scene.camera.resolution))
+        if key not in scenes:
+            scenes[key] = base_scene if key == (a.particles, a.seed, tuple(
+                base_scene.camera.resolution)) else scene_from_arg(a.scene, *key)
         sets = {**base_sets, **{k: v for k, v in values.items() if k not in runs.SCENE_KEYS}}
-        spec = {"scene": a.scene, "particles": scene_vals.get("particles", a.particles),
-                "seed": scene_vals.get("seed", a.seed),
-                "resolution": scene_vals.get("resolution",
-                                             list(base_scene.camera.resolution))}
-        plan.append((values, spec, runs.split_settings(sets, classes)))
+        settings = runs.split_settings(sets, classes)
+        scene = scenes[key]
+        config = runs.config_id(scene.id, runs.effective_settings(settings, classes), gt)
+        todo.append((values, sweep_dir / "points" / runs.point_id(values), scene, settings,
+                     config))
+    plan = [(values, pdir, runs.scene_ref(pdir, scene), settings, config,
+             runs.claim(pdir, scene, config, "--name"))
+            for values, pdir, scene, settings, config in todo]
+    del scenes, todo
     bar = tqdm(total=len(plan), desc=name, unit="point", disable=a.quiet or a.json)
     with bar, _cluster(a) as client:
         points = runs.run_points(plan, sweep_dir, gt, a.timeout, client,
                                  lambda pid: (bar.set_postfix_str(pid), bar.update()),
-                                 _resources(a))
-    scene = scene_from_arg(a.scene, a.particles, a.seed, tuple(base_scene.camera.resolution))
-    summary = {**_machine_summary(scene), "grid": grid, "points": points}
+                                 resources)
+    summary = {**_machine_summary(base_scene), "grid": grid, "points": points}
     output.write_json(sweep_dir / "sweep.json", summary)
     path = report.write_sweep(sweep_dir, summary)
     failed = sum(e["status"] != "ok" for p in points for e in p["entries"].values())
@@ -300,12 +373,20 @@ def cmd_bench(a):
 
 def cmd_gt(a):
     """A converging ground truth: shards until the noise floor target or the budget."""
-    from . import converge, output
+    from backends.base import load_backend
+    from scenes.io import freeze
+    from . import converge, folders, output, runs
     from .metrics import tonemap
     scene = _scene(a)
-    spec = _scene_spec(a, scene)
-    gt = {"max_depth": 32, **_settings(a.gt_set)}
-    out = Path(a.results) / (a.name or f"gt-{scene.name.replace(':', '_')}-{scene.count}")
+    gt = _settings(a.gt_set)
+    load_backend(runs.GT)().settings({"spp": a.shard_spp, **gt})
+    if a.max_spp < a.shard_spp:
+        raise InputError("--max-spp", f"must be at least --shard-spp ({a.shard_spp}), got "
+                         f"{a.max_spp}")
+    resources = _resources(a)
+    results = folders.writable(Path(a.results))
+    out = results / (folders.check_name(a.name) if a.name else f"gt-{folders.slug(scene.id)}")
+    spec = {"scene": str(freeze(scene, out).resolve()), "scene_id": scene.id}
 
     def progress(h):
         if not (a.quiet or a.json):
@@ -316,7 +397,7 @@ def cmd_gt(a):
     with _cluster(a) as client:
         r = converge.converge(spec, gt, out / "shards", a.target, a.shard_spp, a.max_spp,
                               a.time_budget, a.estimator, client, progress=progress,
-                              resources=_resources(a))
+                              resources=resources)
     output.write_npy(out / "mean.npy", r["mean"].astype(np.float32))
     output.write_npy(out / "variance.npy", r["variance"].astype(np.float32))
     output.write_png(out / "mean.png", tonemap(r["mean"]))
@@ -350,12 +431,16 @@ def _floats(flag, text):
 def cmd_knobs(a):
     """The GT variance knobs (sun radius x roughness) against the GL-model mismatch."""
     from . import knobs
+    from . import folders
     suns, roughs = _floats("--sun", a.sun), _floats("--roughness", a.roughness)
     scene = _scene(a)
     for r in roughs:          # validate every point before any render
         for sun in suns:
             knobs.knob_scene(scene, sun, r)
-    out = Path(a.results) / (a.name or f"knobs-{scene.name.replace(':', '_')}-{scene.count}")
+    resources = _resources(a)
+    results = folders.writable(Path(a.results))
+    out = results / (folders.check_name(a.name) if a.name else
+                     f"knobs-{folders.slug(scene.id)}")
 
     def progress(row):
         if not (a.quiet or a.json):
@@ -365,7 +450,7 @@ def cmd_knobs(a):
                   f"%  ({row['gt_seconds']:.0f} s)", file=sys.stderr)
     with _cluster(a) as client:
         rows = knobs.measure(scene, suns, roughs, out / "points", progress,
-                             resources=_resources(a), shards=a.shards,
+                             resources=resources, shards=a.shards,
                              shard_spp=a.shard_spp, gt=_settings(a.gt_set), client=client)
     knobs.write(rows, out, scene)
     _emit(a, {"rows": rows, "out": str(out)}, f"{len(rows)} points -> {out}/knobs.csv, "
@@ -387,19 +472,62 @@ def cmd_report(a):
     return 0
 
 
+def _cluster_args(x, what):
+    x.add_argument("--workers", type=POSITIVE_INT, help=f"dask LocalCluster workers: {what}")
+    x.add_argument("--scheduler", help="an existing dask scheduler, tcp://HOST:PORT")
+    x.add_argument("--task-resources", metavar="NAME=N[,...]", help="dask worker resources "
+                   "every task asks for, e.g. GPU=1: only workers started with "
+                   "`--resources GPU=1` take them")
+
+
+def _output_args(x):
+    x.add_argument("--results", default=str(RESULTS), help="results folder")
+    x.add_argument("--name", help="folder name under --results (default: from the scene)")
+
+
+def _run_args(x):
+    x.add_argument("scene", nargs="?", default="tire-spray",
+                   help="preset (tire-spray, rain, cloud, vof, hard-cases:CASE) or a .toml "
+                   "scene file (default: %(default)s)")
+    x.add_argument("--particles", type=POSITIVE_INT, help="droplet count")
+    x.add_argument("--seed", type=SEED, help="generator seed")
+    x.add_argument("--resolution", help="WIDTHxHEIGHT")
+    x.add_argument("--backend", action="append",
+                   help="backend to run (repeatable; default: every available one)")
+    x.add_argument("--set", action="append", metavar="[BACKEND.]KEY=VALUE",
+                   help="backend setting; unscoped keys go to every backend that has them")
+    x.add_argument("--gt-spp", type=POSITIVE_INT, default=64, help="ground-truth samples per "
+                   "pixel (with --gt-target: per shard)")
+    x.add_argument("--gt-target", type=FRACTION, help="render the ground truth in shards "
+                   "until its droplet-region noise floor SSIM reaches this (e.g. 0.98)")
+    x.add_argument("--gt-estimator", choices=("mean", "mom"), default="mean",
+                   help="with --gt-target: plain mean or median-of-means")
+    x.add_argument("--gt-max-spp", type=POSITIVE_INT, default=4096, help="with --gt-target")
+    x.add_argument("--gt-time-budget", type=SECONDS, default=3600,
+                   help="with --gt-target: seconds")
+    _cluster_args(x, "GT shards (run) or whole points (sweep) run on them; concurrent renders "
+                  "share the machine, so their timings are not comparable")
+    x.add_argument("--gt-set", action="append", metavar="KEY=VALUE",
+                   help="other ground-truth (mitsuba) settings")
+    x.add_argument("--no-gt", action="store_true", help="skip the ground truth")
+    _output_args(x)
+    x.add_argument("--timeout", type=SECONDS, default=1800,
+                   help="seconds per backend render before it counts as failed")
+
+
 def build_parser():
-    p = argparse.ArgumentParser(prog="dropbench", description="Benchmark and correctness "
-                                "harness for real-time droplet rendering.")
+    p = Parser(prog="dropbench", description="Benchmark and correctness harness for "
+               "real-time droplet rendering.")
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
-    sub = p.add_subparsers(dest="cmd", required=True)
+    sub = p.add_subparsers(dest="cmd", required=True, parser_class=Parser)
 
     d = sub.add_parser("doctor", help="what this machine offers, what is missing")
     d.set_defaults(fn=cmd_doctor)
 
     sc = sub.add_parser("scene", help="scene files")
-    scs = sc.add_subparsers(dest="scene_cmd", required=True)
-    n = scs.add_parser("new", help="write a preset as FILE.toml + FILE.npz")
+    scs = sc.add_subparsers(dest="scene_cmd", required=True, parser_class=Parser)
+    n = scs.add_parser("new", help="write a scene as FILE.toml + FILE.npz")
     _scene_args(n)
     n.add_argument("--out", required=True, help="FILE.toml")
     n.set_defaults(fn=cmd_scene_new)
@@ -411,58 +539,21 @@ def build_parser():
     r.add_argument("--out", required=True, help="output folder")
     r.set_defaults(fn=cmd_render)
 
-    def run_args(x, default_scene=None):
-        if default_scene:
-            x.add_argument("scene", nargs="?", default=default_scene,
-                           help="preset or .toml (default: %(default)s)")
-            x.add_argument("--particles", type=int)
-            x.add_argument("--seed", type=int)
-            x.add_argument("--resolution", help="WIDTHxHEIGHT")
-        else:
-            _scene_args(x)
-        x.add_argument("--backend", action="append",
-                       help="backend to run (repeatable; default: every available one)")
-        x.add_argument("--set", action="append", metavar="[BACKEND.]KEY=VALUE",
-                       help="backend setting; unscoped keys go to every backend that has them")
-        x.add_argument("--gt-spp", type=int, default=64, help="ground-truth samples per pixel "
-                       "(with --gt-target: per shard)")
-        x.add_argument("--gt-target", type=float, help="render the ground truth in shards "
-                       "until its droplet-region noise floor SSIM reaches this (e.g. 0.98)")
-        x.add_argument("--gt-estimator", choices=("mean", "mom"), default="mean",
-                       help="with --gt-target: plain mean or median-of-means")
-        x.add_argument("--gt-max-spp", type=int, default=4096, help="with --gt-target")
-        x.add_argument("--gt-time-budget", type=float, default=3600,
-                       help="with --gt-target: seconds")
-        x.add_argument("--workers", type=int, help="dask LocalCluster workers: GT shards "
-                       "(run) or whole points (sweep) run on them; concurrent renders share "
-                       "the machine, so their timings are not comparable")
-        x.add_argument("--scheduler", help="an existing dask scheduler, tcp://HOST:PORT")
-        x.add_argument("--task-resources", metavar="NAME=N[,...]", help="dask worker "
-                       "resources every task asks for, e.g. GPU=1: only workers started with "
-                       "`--resources GPU=1` take them")
-        x.add_argument("--gt-set", action="append", metavar="KEY=VALUE",
-                       help="other ground-truth (mitsuba) settings")
-        x.add_argument("--no-gt", action="store_true", help="skip the ground truth")
-        x.add_argument("--results", default=str(RESULTS), help="results folder")
-        x.add_argument("--name", help="run / sweep folder name under --results")
-        x.add_argument("--timeout", type=float, default=1800,
-                       help="seconds per backend render before it counts as failed")
-
     for cmd, helptext in (("run", "one scene: the backends, the ground truth, a report"),
                           ("demo", "the main job: 'run' on the default scene (tire-spray)")):
         m = sub.add_parser(cmd, help=helptext)
-        run_args(m, "tire-spray")
+        _run_args(m)
         m.set_defaults(fn=cmd_run)
 
     sw = sub.add_parser("sweep", help="the cartesian product of --grid values, resumable")
-    run_args(sw, "tire-spray")
+    _run_args(sw)
     sw.add_argument("--grid", action="append", metavar="KEY=V1,V2,...",
                     help="particles, seed, resolution or a backend setting")
     sw.set_defaults(fn=cmd_sweep)
 
     nu = sub.add_parser("numerics", help="accuracy of the shading library's GLSL solver on "
                         "this GL device against float64")
-    nus = nu.add_subparsers(dest="numerics_cmd")
+    nus = nu.add_subparsers(dest="numerics_cmd", parser_class=Parser)
     so = nus.add_parser("solve", help="entry paths of refracted sunlight for your cases")
     so.add_argument("--input", required=True, help="CSV with columns n,psi_deg")
     so.add_argument("--output", required=True, help="CSV to write")
@@ -472,11 +563,11 @@ def build_parser():
     bp.add_argument("--save-baseline", action="store_true", help="make this run the baseline")
     bp.add_argument("--compare", action="store_true", help="compare with the baseline; exit "
                     "1 on a regression")
-    bp.add_argument("--threshold", type=float, default=0.2,
+    bp.add_argument("--threshold", type=_number(float, 0, 100, lo_open=True), default=0.2,
                     help="slowdown beyond which a significant change is a regression")
-    bp.add_argument("--alpha", type=float, default=0.01, help="Mann-Whitney significance")
-    bp.add_argument("--rounds", type=int, default=9)
-    bp.add_argument("--warmup", type=int, default=2)
+    bp.add_argument("--alpha", type=FRACTION, default=0.01, help="Mann-Whitney significance")
+    bp.add_argument("--rounds", type=POSITIVE_INT, default=9)
+    bp.add_argument("--warmup", type=_number(int, 0, 1000), default=2)
     bp.add_argument("-k", help="pytest -k selection of benchmarks")
     bp.add_argument("--heavy", action="store_true", help="include the 10^6-droplet runs")
     bp.add_argument("--results", default="results/bench")
@@ -484,21 +575,16 @@ def build_parser():
 
     g = sub.add_parser("gt", help="a ground truth rendered in shards until it converges")
     _scene_args(g)
-    g.add_argument("--target", type=float, default=0.98, help="droplet-region noise-floor "
+    g.add_argument("--target", type=FRACTION, default=0.98, help="droplet-region noise-floor "
                    "SSIM to reach (between the estimates of two halves of the shards)")
     g.add_argument("--estimator", choices=("mean", "mom"), default="mean",
                    help="plain mean, or median-of-means (biased, firefly-robust)")
-    g.add_argument("--shard-spp", type=int, default=16)
-    g.add_argument("--max-spp", type=int, default=4096)
-    g.add_argument("--time-budget", type=float, default=3600, help="seconds")
-    g.add_argument("--workers", type=int, help="dask LocalCluster workers (default: none, "
-                   "shards run one after another here)")
-    g.add_argument("--scheduler", help="an existing dask scheduler, tcp://HOST:PORT")
-    g.add_argument("--task-resources", metavar="NAME=N[,...]",
-                   help="dask worker resources every shard task asks for, e.g. GPU=1")
+    g.add_argument("--shard-spp", type=POSITIVE_INT, default=16)
+    g.add_argument("--max-spp", type=POSITIVE_INT, default=4096)
+    g.add_argument("--time-budget", type=SECONDS, default=3600, help="seconds")
+    _cluster_args(g, "shards run on them (default: none, one after another here)")
     g.add_argument("--gt-set", action="append", metavar="KEY=VALUE")
-    g.add_argument("--results", default=str(RESULTS))
-    g.add_argument("--name")
+    _output_args(g)
     g.set_defaults(fn=cmd_gt)
 
     k = sub.add_parser("knobs", help="GT variance against GL-model mismatch over sun radius "
@@ -506,15 +592,12 @@ def build_parser():
     _scene_args(k)
     k.add_argument("--sun", default="0.25,0.5,1,2", help="sun angular radii, degrees")
     k.add_argument("--roughness", default="0.005,0.01,0.02,0.05,0.1,0.2", help="GGX alphas")
-    k.add_argument("--shards", type=int, default=12)
-    k.add_argument("--shard-spp", type=int, default=32)
-    k.add_argument("--workers", type=int, help="dask LocalCluster workers")
-    k.add_argument("--scheduler", help="an existing dask scheduler, tcp://HOST:PORT")
-    k.add_argument("--task-resources", metavar="NAME=N[,...]",
-                   help="dask worker resources every shard task asks for, e.g. GPU=1")
+    k.add_argument("--shards", type=_number(int, 6, 1 << 16, what="at least 6 (three groups "
+                   "of two halves for the median-of-means floor)"), default=12)
+    k.add_argument("--shard-spp", type=POSITIVE_INT, default=32)
+    _cluster_args(k, "shards run on them")
     k.add_argument("--gt-set", action="append", metavar="KEY=VALUE")
-    k.add_argument("--results", default=str(RESULTS))
-    k.add_argument("--name")
+    _output_args(k)
     k.set_defaults(fn=cmd_knobs)
 
     c = sub.add_parser("compare", help="two images (.npy/.png) or two result folders")
@@ -528,9 +611,15 @@ def build_parser():
     return p
 
 
+def _terminate(signum, frame):
+    """SIGTERM unwinds like Ctrl-C: worker processes are killed, dask clients closed."""
+    raise KeyboardInterrupt
+
+
 def main(argv=None):
     parser = build_parser()
     a = parser.parse_args(argv)
+    signal.signal(signal.SIGTERM, _terminate)
     try:
         sys.exit(a.fn(a))
     except InputError as e:

@@ -25,17 +25,31 @@ def _image(path: Path) -> np.ndarray:
 def _renders(path: Path) -> dict:
     """backend -> render folder, for a render folder or a run folder."""
     if (path / "run.json").exists():
-        r = json.loads((path / "run.json").read_text())
+        r = _json(path / "run.json")
         return {r.get("backend", path.name): path}
-    if (path / "summary.json").exists():
-        s = json.loads((path / "summary.json").read_text())
-        return {n: Path(e["dir"]) for n, e in s["point"]["entries"].items() if e["status"] == "ok"}
-    raise InputError("compare", f"{path} holds neither run.json nor summary.json")
+    from .report import read_summary
+    _, s = read_summary(path, ("summary.json",))
+    try:
+        pdir = path / s["point"].get("dir", ".")
+        return {n: pdir / e["dir"] for n, e in s["point"]["entries"].items()
+                if e["status"] == "ok"}
+    except (KeyError, TypeError, AttributeError):
+        raise InputError("compare", f"{path / 'summary.json'} is damaged; re-run to rewrite "
+                         "it") from None
+
+
+def _json(f: Path) -> dict:
+    try:
+        doc = json.loads(f.read_text())
+    except (OSError, ValueError) as e:
+        raise InputError("compare", f"{f} is damaged ({e})") from None
+    if not isinstance(doc, dict):
+        raise InputError("compare", f"{f} is not a dropbench record")
+    return doc
 
 
 def _pair(ra: Path, rb: Path) -> dict:
-    a = json.loads((ra / "run.json").read_text())
-    b = json.loads((rb / "run.json").read_text())
+    a, b = _json(ra / "run.json"), _json(rb / "run.json")
     if a["scene"]["resolution"] != b["scene"]["resolution"]:
         raise InputError("compare", f"resolutions differ: {a['scene']['resolution']} vs "
                          f"{b['scene']['resolution']}")

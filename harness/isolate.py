@@ -1,4 +1,6 @@
-"""Run a render job in a worker subprocess with a time limit."""
+"""Run a render job in a worker subprocess with a time limit. The worker dies with its parent
+(harness.worker asks the kernel for that), and an interrupted parent kills it on the way out
+(subprocess.run does on any exception), so no render outlives the command that started it."""
 from __future__ import annotations
 
 import json
@@ -17,10 +19,10 @@ def run_isolated(job: dict, timeout_s: float = 1800) -> dict:
                                  for sh in job["shards"]]}
     else:
         job = {**job, "out": str(Path(job["out"]).resolve())}
-    if os.path.exists(job["scene"]):
-        job["scene"] = str(Path(job["scene"]).resolve())
+    job["scene"] = str(Path(job["scene"]).resolve())
     env = dict(os.environ)
     env.setdefault("PYTHONUNBUFFERED", "1")
+    env["DROPBENCH_PARENT_PID"] = str(os.getpid())       # the worker dies with this process
     try:
         p = subprocess.run([sys.executable, "-m", "harness.worker"], input=json.dumps(job),
                            capture_output=True, text=True, timeout=timeout_s, env=env)

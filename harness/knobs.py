@@ -38,8 +38,7 @@ def _region_mean(img, mask):
 def measure_point(scene, out: Path, shards=12, shard_spp=32, gt=None, gl="gl-tess",
                   client=None, timeout_s=3600, resources=None) -> dict:
     out = Path(out)
-    toml, _ = scene_io.save(scene, out / "scene.toml")
-    spec = {"scene": str(toml)}
+    spec = {"scene": str(scene_io.freeze(scene, out).resolve()), "scene_id": scene.id}
     gt = {"max_depth": 32, **(gt or {})}
     t0 = time.perf_counter()
     jobs = [converge.shard_job(spec, gt, 1000 + i, shard_spp, out / "gt", coverage=i == 0)

@@ -1,4 +1,4 @@
-"""One render job: scene -> backend.prepare (timed) -> warm-up frames -> timed frames ->
+"""One render job: frozen scene -> backend.prepare (timed) -> warm-up frames -> timed frames ->
 image.npy, image.png, run.json in the output folder. Runs inside a worker process
 (harness.worker) so a driver or LLVM abort is one failed entry, not a dead run."""
 from __future__ import annotations
@@ -10,7 +10,7 @@ from datetime import datetime, timezone
 import numpy as np
 
 from backends.base import load_backend
-from scenes.io import scene_from_arg
+from scenes.io import load_frozen
 from . import __version__, fingerprint, gt_cache, output
 from .metrics import tonemap
 
@@ -23,8 +23,8 @@ def summarize(values) -> dict:
 
 
 def _scene(job):
-    return scene_from_arg(job["scene"], job.get("particles"), job.get("seed"),
-                          tuple(job["resolution"]) if job.get("resolution") else None)
+    """The job's frozen scene (scenes.io.freeze), checked against the id its run recorded."""
+    return load_frozen(job["scene"], job.get("scene_id"))
 
 
 def _cache_key(job, scene, backend, settings):
@@ -96,8 +96,7 @@ def _frames_and_write(job, scene, backend, settings, prepare_ms, ckey, out) -> d
     result = {
         "status": "ok", "backend": job["backend"], "settings": settings,
         "scene": {"id": scene.id, "name": scene.name, "droplets": scene.count,
-                  "resolution": list(scene.camera.resolution), "source": scene.source,
-                  "arg": job["scene"]},
+                  "resolution": list(scene.camera.resolution), "source": scene.source},
         "frame_ms": ft["median"], "frame_ms_iqr": ft["iqr"], "frame_ms_stats": ft,
         "frames_ms": times, "droplets_per_s": scene.count / (ft["median"] / 1e3),
         "stages_ms": {k: summarize([s.get(k, 0.0) for s in stages])["median"]

@@ -85,7 +85,7 @@ def _table(rows, varying) -> str:
     body = []
     for r in rows:
         pt = r["point"]
-        n = pt.get("scene", {}).get("particles")
+        n = (r["entry"].get("scene") or {}).get("droplets")
         if r["status"] != "ok":
             body.append(f"<tr><td class=l>{E(r['backend'])}</td><td class=\"l bad\" "
                         f"colspan=13>{E(r['status'])}: {E(r['entry'].get('reason', ''))}"
@@ -203,14 +203,16 @@ def gt_sentence(p) -> str:
 
 def point_title(p) -> str:
     v = p.get("values") or {}
-    return ", ".join(f"{k}={v[k]}" for k in sorted(v)) or p["scene"]["scene"]
+    return ", ".join(f"{k}={v[k]}" for k in sorted(v)) or p["scene"].get("id", "")
 
 
-def _images(point) -> str:
+def _images(point, base: Path) -> str:
+    """base: the folder that holds the point's folder (point['dir'] is relative to it)."""
     figs = []
+    pdir = Path(base) / point.get("dir", ".")
     gts = [g for g in point.get("gt_entries", []) if g["status"] == "ok"]
     if gts:
-        img = np.load(Path(gts[0]["dir"]) / "image.npy")
+        img = np.load(pdir / gts[0]["dir"] / "image.npy")
         figs.append(f"<figure>{_img_tag(_png(tonemap(img)), 'ground truth')}<figcaption>"
                     f"<b>ground truth</b> ({E(gts[0].get('device', ''))}, "
                     f"spp {gts[0]['settings'].get('spp')}"
@@ -219,7 +221,7 @@ def _images(point) -> str:
     for name, e in point["entries"].items():
         if e["status"] != "ok":
             continue
-        d = Path(e["dir"])
+        d = pdir / e["dir"]
         img = np.load(d / "image.npy")
         stages = ", ".join(f"{k} {v:.1f}" for k, v in e.get("stages_ms", {}).items())
         figs.append(f"<figure>{_img_tag(_png(tonemap(img)), name)}<figcaption><b>{E(name)}"
@@ -255,7 +257,7 @@ def write_run(run_dir: Path, summary: dict) -> Path:
     rows = _entry_rows([p])
     sections = ["<h2>Throughput and error</h2>", _table(rows, None), gt_sentence(p),
                 "<h2>Speed against error</h2>", _plot(rows), _culling(rows), _error_split([p]),
-                "<h2>Images</h2><p>Tone-mapped linear RGB.</p>", _images(p)]
+                "<h2>Images</h2><p>Tone-mapped linear RGB.</p>", _images(p, run_dir)]
     path = Path(run_dir) / "report.html"
     output.write_text(path, _page(f"dropbench run: {summary['scene']['name']}",
                                   _intro(summary), sections))
@@ -274,17 +276,38 @@ def write_sweep(sweep_dir: Path, summary: dict) -> Path:
                 _table(rows, varying), _culling(rows), _error_split(points)]
     if points:
         sections += [f"<h2>Images of the last point ({E(point_title(points[-1]))})</h2>",
-                     _images(points[-1])]
+                     _images(points[-1], sweep_dir)]
     path = Path(sweep_dir) / "report.html"
     output.write_text(path, _page(f"dropbench sweep: {summary['scene']['name']}",
                                   _intro(summary), sections))
     return path
 
 
-def rebuild(run_dir: Path) -> Path:
-    run_dir = Path(run_dir)
-    for name, fn in (("sweep.json", write_sweep), ("summary.json", write_run)):
-        f = run_dir / name
+def read_summary(folder: Path, names=("sweep.json", "summary.json")) -> tuple[str, dict]:
+    """(file name, content) of a run or sweep folder's record; bad input is an InputError."""
+    from scenes import InputError
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise InputError("folder", f"no such run or sweep folder: {folder}")
+    for name in names:
+        f = folder / name
         if f.exists():
-            return fn(run_dir, json.loads(f.read_text()))
-    raise FileNotFoundError(f"{run_dir} holds neither summary.json nor sweep.json")
+            try:
+                doc = json.loads(f.read_text())
+            except (OSError, ValueError) as e:
+                raise InputError("folder", f"{f} is damaged ({e}); re-run to rewrite it") \
+                    from None
+            if not isinstance(doc, dict):
+                raise InputError("folder", f"{f} is not a dropbench record")
+            return name, doc
+    raise InputError("folder", f"{folder} holds no {' or '.join(names)}")
+
+
+def rebuild(run_dir: Path) -> Path:
+    from scenes import InputError
+    name, doc = read_summary(run_dir)
+    try:
+        return (write_sweep if name == "sweep.json" else write_run)(Path(run_dir), doc)
+    except (KeyError, TypeError, FileNotFoundError, ValueError) as e:
+        raise InputError("folder", f"{Path(run_dir) / name} is incomplete or damaged "
+                         f"({type(e).__name__}: {e}); re-run to rewrite it") from None

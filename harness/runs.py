@@ -7,13 +7,15 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
 
 from backends.base import COMMON, registry
-from scenes import InputError
-from . import isolate, metrics, output
+from scenes import InputError, io as scene_io
+from scenes.model import MAX_DROPLETS, _int
+from . import folders, isolate, metrics, output
 
 GT = "mitsuba"
 GT_TARGET = 0.98     # droplet-region noise-floor SSIM a reference must reach to count as converged
@@ -49,8 +51,52 @@ def split_settings(pairs: dict, classes: dict) -> dict:
     return out
 
 
-def _load_image(d: Path, name="image.npy"):
-    p = Path(d) / name
+def effective_settings(settings: dict, classes: dict) -> dict:
+    """backend -> every setting as that backend will use it (defaults filled, values parsed)."""
+    return {n: classes[n]().settings(st) for n, st in settings.items() if n in classes}
+
+
+def config_id(scene_id: str, settings: dict, gt: dict | None) -> str:
+    """What a point's results depend on (beyond the code): the scene, each backend's
+    effective settings, the ground-truth request. Two runs of one folder must agree on it."""
+    blob = json.dumps({"scene": scene_id, "settings": settings, "gt": gt}, sort_keys=True,
+                      default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def read_point(point_dir: Path) -> dict | None:
+    """point.json, or None when absent or unreadable (a damaged record is redone)."""
+    f = Path(point_dir) / "point.json"
+    try:
+        return json.loads(f.read_text())
+    except FileNotFoundError:
+        return None
+    except (OSError, ValueError) as e:
+        print(f"warning: {f} is unreadable ({e}); the point is run again", file=sys.stderr)
+        return None
+
+
+def claim(point_dir: Path, scene, config: str, field: str = "--name") -> dict | None:
+    """Make point_dir this point's folder: new, or holding the same point (resumed: its record
+    is returned). A folder that holds another point is refused, not overwritten."""
+    point_dir = Path(point_dir)
+    old = read_point(point_dir)
+    taken = old is not None and old.get("config") != config
+    frozen = point_dir / scene_io.FROZEN
+    if old is None and frozen.exists():
+        try:
+            taken = scene_io.load(frozen).id != scene.id
+        except InputError:
+            taken = False                     # a half-written scene of an interrupted run
+    if taken:
+        raise InputError(field, f"{point_dir} holds results of other arguments (scene, "
+                         "settings or ground truth); choose another name or remove it")
+    scene_io.freeze(scene, point_dir)
+    return old
+
+
+def _load_image(point_dir: Path, e: dict, name="image.npy"):
+    p = Path(point_dir) / e["dir"] / name
     return np.load(p) if p.exists() else None
 
 
@@ -60,33 +106,34 @@ def evaluate(point_dir: Path, entries: dict, gt_entries: list, floor=None) -> di
     ok_gt = [g for g in gt_entries if g["status"] == "ok"]
     if not ok_gt:
         return {"noise_floor": None, "mask_pixels": None}
-    ref = _load_image(ok_gt[0]["dir"])
-    cov = _load_image(ok_gt[0]["dir"], "coverage.npy")
+    ref = _load_image(point_dir, ok_gt[0])
+    cov = _load_image(point_dir, ok_gt[0], "coverage.npy")
     if cov is None:        # no GT mask: fall back to the first GL coverage
         cov = next((c for e in entries.values() if e["status"] == "ok"
-                    and (c := _load_image(e["dir"], "coverage.npy")) is not None), None)
+                    and (c := _load_image(point_dir, e, "coverage.npy")) is not None), None)
     mask = metrics.droplet_mask(cov) if cov is not None else None
     if floor is None and len(ok_gt) > 1:
-        floor = metrics.compare(_load_image(ok_gt[1]["dir"]), ref, mask)
+        floor = metrics.compare(_load_image(point_dir, ok_gt[1]), ref, mask)
     for e in entries.values():
         if e["status"] == "ok":
-            img = _load_image(e["dir"])
+            img = _load_image(point_dir, e)
             e["metrics"] = metrics.compare(img, ref, mask)
             _, _, smap = metrics.ssim(img, ref, mask)
-            output.write_npy(Path(e["dir"]) / "ssim_map.npy", smap.astype(np.float32))
+            output.write_npy(Path(point_dir) / e["dir"] / "ssim_map.npy",
+                             smap.astype(np.float32))
     if mask is not None:
         output.write_npy(Path(point_dir) / "droplet_mask.npy", mask)
     return {"noise_floor": floor, "mask_pixels": int(mask.sum()) if mask is not None else None,
-            "error_split": error_split(entries, floor, mask)}
+            "error_split": error_split(point_dir, entries, floor, mask)}
 
 
-def error_split(entries: dict, floor, mask):
+def error_split(point_dir, entries: dict, floor, mask):
     """1 - droplet SSIM of: gl-tess vs gl-impostor (the tessellation: same shading, exact
     geometry), gl-impostor vs GT (the shading model), GT seed vs seed (the GT's noise)."""
     tess, imp = entries.get("gl-tess"), entries.get("gl-impostor")
     if not (tess and imp and tess["status"] == imp["status"] == "ok"):
         return None
-    _, t_vs_i, _ = metrics.ssim(_load_image(tess["dir"]), _load_image(imp["dir"]), mask)
+    _, t_vs_i, _ = metrics.ssim(_load_image(point_dir, tess), _load_image(point_dir, imp), mask)
     model = (imp.get("metrics") or {}).get("ssim_droplets")
     noise = (floor or {}).get("ssim_droplets")
     one_minus = lambda x: None if x is None else 1.0 - x    # noqa: E731
@@ -94,51 +141,64 @@ def error_split(entries: dict, floor, mask):
             "noise": one_minus(noise)}
 
 
-def run_point(scene_spec: dict, settings: dict, point_dir: Path, gt: dict | None,
-              timeout_s: float = 1800, progress=None, client=None) -> dict:
-    """scene_spec: scene/particles/seed/resolution; settings: backend -> settings dict;
+def scene_ref(point_dir: Path, scene) -> dict:
+    """How a job names its scene: the frozen copy in the point folder and its id."""
+    return {"scene": str((Path(point_dir) / scene_io.FROZEN).resolve()), "scene_id": scene.id}
+
+
+def run_point(ref: dict, settings: dict, point_dir: Path, gt: dict | None,
+              timeout_s: float = 1800, progress=None, client=None, config=None,
+              old: dict | None = None) -> dict:
+    """ref: the frozen scene (scene_ref); settings: backend -> settings dict;
     gt: None, {'spp': .., 'seeds': [0, 1], ...} (fixed spp, two seeds) or {'target': ..,
     'estimator': .., 'shard_spp': .., 'max_spp': .., 'time_budget_s': .., ...} (converging,
-    its shards on the dask `client` if one is given)."""
+    its shards on the dask `client` if one is given). `old`: this point's earlier record
+    (claim): its ok entries are kept, its failed ones rendered again."""
     point_dir = Path(point_dir)
-    done = point_dir / "point.json"
-    if done.exists():
-        return json.loads(done.read_text())
+    if old is not None and all(e["status"] == "ok" for e in
+                               [*old["entries"].values(), *old.get("gt_entries", [])]):
+        return old
 
     def job(backend, st, sub):
-        j = {**scene_spec, "backend": backend, "settings": st, "out": str(point_dir / sub)}
+        j = {**ref, "backend": backend, "settings": st, "out": str(point_dir / sub)}
         r = isolate.run_isolated(j, timeout_s)
-        r["dir"] = str(point_dir / sub)
+        r["dir"] = sub
         if progress:
             progress(backend, r)
         return r
 
+    old_entries = (old or {}).get("entries", {})
+    old_gt = (old or {}).get("gt_entries", [])
     gt_entries, conv, floor = [], None, None
-    if gt is not None and gt.get("target") is not None:
-        gt_entries, conv, floor = converging_gt(scene_spec, gt, point_dir, timeout_s, progress,
+    if old_gt and all(g["status"] == "ok" for g in old_gt):
+        gt_entries, conv = old_gt, old.get("gt_convergence")
+        floor = old.get("noise_floor") if conv is not None else None
+    elif gt is not None and gt.get("target") is not None:
+        gt_entries, conv, floor = converging_gt(ref, gt, point_dir, timeout_s, progress,
                                                 client)
     elif gt is not None:
         base = {k: v for k, v in gt.items() if k != "seeds"}
         for seed in gt.get("seeds", (0, 1)):
             gt_entries.append(job(GT, {**base, "seed": seed}, f"gt-seed{seed}"))
-    entries = {name: job(name, st, name) for name, st in settings.items() if name != GT}
-    point = {"scene": scene_spec, "settings": settings, "gt": gt, "gt_entries": gt_entries,
+    entries = {name: old_entries[name] if old_entries.get(name, {}).get("status") == "ok"
+               else job(name, st, name) for name, st in settings.items() if name != GT}
+    point = {"scene": {"file": scene_io.FROZEN, "id": ref["scene_id"]}, "config": config,
+             "settings": settings, "gt": gt, "gt_entries": gt_entries, "gt_convergence": conv,
              "entries": entries}
     point.update(evaluate(point_dir, entries, gt_entries, floor))
     point["gt_status"] = gt_status(gt, conv, point["noise_floor"]) if gt is not None else None
-    output.write_json(done, point)
+    output.write_json(point_dir / "point.json", point)
     return point
 
 
-def converging_gt(scene_spec, gt: dict, point_dir: Path, timeout_s, progress=None,
-                  client=None):
+def converging_gt(ref, gt: dict, point_dir: Path, timeout_s, progress=None, client=None):
     """The GT as shards until its noise floor reaches gt['target'] (harness.converge); the
     estimate (mean or median-of-means) is written as an ordinary GT entry, 'gt'. Returns
     ([entry], the convergence record, the floor between the shards' halves)."""
     from . import converge
     keys = ("target", "estimator", "shard_spp", "max_spp", "time_budget_s", "resources")
     mi = {k: v for k, v in gt.items() if k not in keys}
-    r = converge.converge(scene_spec, mi, Path(point_dir) / "gt-shards", gt["target"],
+    r = converge.converge(ref, mi, Path(point_dir) / "gt-shards", gt["target"],
                           gt.get("shard_spp", 16), gt.get("max_spp", 4096),
                           gt.get("time_budget_s", 3600.0), gt.get("estimator", "mean"),
                           client=client, timeout_s=timeout_s, resources=gt.get("resources"))
@@ -150,11 +210,12 @@ def converging_gt(scene_spec, gt: dict, point_dir: Path, timeout_s, progress=Non
     first = json.loads((Path(r["dirs"][0]) / "run.json").read_text())
     if (Path(r["dirs"][0]) / "coverage.npy").exists():
         output.write_npy(d / "coverage.npy", np.load(Path(r["dirs"][0]) / "coverage.npy"))
-    entry = {"status": "ok", "backend": GT, "dir": str(d), "device": first.get("device"),
+    rel = [str(Path(x).resolve().relative_to(Path(point_dir).resolve())) for x in r["dirs"]]
+    entry = {"status": "ok", "backend": GT, "dir": "gt", "device": first.get("device"),
              "settings": {**first["settings"], "spp": r["spp"], "seed": None},
-             "shards": r["shards"], "shard_dirs": r["dirs"]}
+             "shards": r["shards"], "shard_dirs": rel, "seconds": r["seconds"]}
     if progress:
-        progress(GT, {**entry, "frame_ms": r["seconds"] * 1e3})
+        progress(GT, entry)
     conv = {k: r[k] for k in ("converged", "target", "estimator", "spp", "shards", "seconds",
                               "history", "standard_error")}
     floor = {k: r["floor"][k] for k in ("ssim", "ssim_droplets")} if r["floor"] else None
@@ -176,29 +237,31 @@ def gt_status(gt: dict, conv: dict | None, floor: dict | None) -> dict:
 
 def run_points(plan, sweep_dir: Path, gt, timeout_s, client=None, done=None,
                resources=None) -> list[dict]:
-    """plan: (values, scene_spec, settings) per point. Points run one after another here, or
-    as tasks on a dask `client` (a lost worker's point is retried; a finished point is
-    skipped by its point.json either way). Returns the points in plan order."""
-    dirs = [Path(sweep_dir) / "points" / point_id(v) for v, _, _ in plan]
+    """plan: (values, point_dir, scene ref, settings, config, old record) per point (see
+    claim). Points run one after another here, or as tasks on a dask `client` (a lost
+    worker's point is retried; a finished point is kept by its point.json either way).
+    Returns the points in plan order, each with its folder relative to sweep_dir."""
     if client is None:
         points = []
-        for (values, spec, settings), pdir in zip(plan, dirs):
-            points.append(run_point(spec, settings, pdir, gt, timeout_s))
+        for values, pdir, ref, settings, cfg, old in plan:
+            points.append(run_point(ref, settings, pdir, gt, timeout_s, config=cfg, old=old))
             if done:
                 done(point_id(values))
     else:
         from distributed import as_completed
         from .converge import workers
         workers(client, resources)                   # a cluster that cannot run them: say so
-        futs = {client.submit(run_point, spec, settings, str(pdir.resolve()), gt, timeout_s,
-                              retries=2, pure=False, resources=resources): point_id(values)
-                for (values, spec, settings), pdir in zip(plan, dirs)}
+        futs = {client.submit(run_point, ref, settings, str(Path(pdir).resolve()), gt,
+                              timeout_s, config=cfg, old=old, retries=2, pure=False,
+                              resources=resources): point_id(values)
+                for values, pdir, ref, settings, cfg, old in plan}
         for f in as_completed(futs):
             if done:
                 done(futs[f])
         points = [f.result() for f in futs]
-    for (values, _, _), p in zip(plan, points):
+    for (values, pdir, *_), p in zip(plan, points):
         p["values"] = values
+        p["dir"] = str(Path(pdir).resolve().relative_to(Path(sweep_dir).resolve()))
     return points
 
 
@@ -208,12 +271,17 @@ def _value(key, text):
     text = text.strip()
     if key == "resolution":
         from scenes.io import parse_resolution
-        return list(parse_resolution(text))
+        return list(parse_resolution(text, f"--grid {key}"))
     try:
         x = float(text)
-        return int(x) if x == int(x) and ("e" in text.lower() or "." not in text) else x
-    except ValueError:
-        return text
+        v = int(x) if x == int(x) and ("e" in text.lower() or "." not in text) else x
+    except (ValueError, OverflowError):
+        v = text
+    if key == "particles":
+        return _int(f"--grid {key}", v, 1, MAX_DROPLETS)
+    if key == "seed":
+        return _int(f"--grid {key}", v, 0, 2**63 - 1)
+    return v
 
 
 def parse_grid(specs) -> dict:
@@ -226,15 +294,18 @@ def parse_grid(specs) -> dict:
         if key in grid:
             raise InputError("--grid", f"{key!r} given twice")
         grid[key] = [_value(key, v) for v in vals.split(",") if v.strip()]
+        if not grid[key]:
+            raise InputError(f"--grid {key}", "give at least one value")
     return grid
 
 
 def point_id(values: dict) -> str:
+    """The point's folder name: key=value pairs in key order, each part made path-safe."""
     parts = []
     for k, v in sorted(values.items()):
         v = "x".join(map(str, v)) if isinstance(v, list) else str(v)
         parts.append(f"{k.replace('.', '-')}={v}")
-    return "_".join(parts) or "default"
+    return folders.slug("_".join(parts) or "default", 200)
 
 
 def sweep_points(grid: dict):
@@ -243,7 +314,9 @@ def sweep_points(grid: dict):
         yield dict(zip(keys, combo))
 
 
-def sweep_name(scene: str, grid: dict, backends, sets: dict) -> str:
-    blob = json.dumps([scene, grid, sorted(backends), sorted(sets.items())], default=str)
-    return f"sweep-{scene.replace(':', '_').replace('/', '_')}-" \
-           f"{hashlib.sha1(blob.encode()).hexdigest()[:8]}"
+def sweep_name(scene, grid: dict, backends, sets: dict, gt) -> str:
+    """From the base scene's id (so --particles/--seed/--resolution count), the grid (key
+    order does not), the backends, their settings and the GT request."""
+    blob = json.dumps([scene.id, sorted(grid.items()), sorted(backends), sorted(sets.items()),
+                       gt], default=str)
+    return f"sweep-{folders.slug(scene.name)}-{hashlib.sha1(blob.encode()).hexdigest()[:8]}"

@@ -23,7 +23,25 @@ def _inject(backend: str):
         sys.exit(9)
 
 
+def _die_with_parent():
+    """Linux: SIGKILL this process when the parent that started it dies (a SIGKILLed run
+    must not leave its render running)."""
+    parent = os.environ.get("DROPBENCH_PARENT_PID")
+    if not parent or not sys.platform.startswith("linux"):
+        return
+    import ctypes
+    import signal
+    PR_SET_PDEATHSIG = 1
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+    except (OSError, AttributeError):
+        return
+    if os.getppid() != int(parent):          # the parent died before prctl took effect
+        sys.exit(1)
+
+
 def main():
+    _die_with_parent()
     job = json.loads(sys.stdin.read())
     _inject(job["backend"])
     from . import render_job

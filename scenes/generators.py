@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 
 from .errors import InputError
-from .model import (Box, Camera, Checker, Cylinder, Droplets, Material, Plane, Scene, Sun,
-                    unit)
+from .model import (MAX_DROPLETS, Box, Camera, Checker, Cylinder, Droplets, Material, Plane,
+                    Scene, Sun, _int, _num, _short, check_resolution, unit)
 from . import vof as vofmod
 
 DEFAULT_RESOLUTION = (640, 360)
@@ -29,7 +29,8 @@ def _fill(n, rng, draw, keep):
         parts.append((c[m], r[m]))
         got += int(m.sum())
     if got < n:
-        raise InputError("particles", f"could not place {n} droplets in this scene")
+        raise InputError("particles", f"could not place {n} droplets in this scene; ask for "
+                         "fewer or change the generator's params")
     c = np.concatenate([p[0] for p in parts])[:n]
     r = np.concatenate([p[1] for p in parts])[:n]
     return c, r
@@ -48,11 +49,21 @@ def _outside_cylinder(c, r, cyl: Cylinder):
     return (radial > cyl.radius + r) | (np.abs(along) > cyl.length / 2 + r)
 
 
-def _params(name, params, allowed):
-    for k in params:
+def _params(name, params, allowed, hi=None):
+    """Given params over the defaults `allowed`; a number must be finite, > 0 and at most
+    hi.get(key, 1e6); a string stays a string."""
+    for k, v in params.items():
+        field = f"droplets.params.{k}"
         if k not in allowed:
-            raise InputError(f"droplets.params.{k}",
-                             f"unknown parameter for '{name}'; allowed: {', '.join(allowed)}")
+            raise InputError(field, f"unknown parameter for '{name}'; allowed: "
+                             f"{', '.join(allowed)}")
+        if isinstance(allowed[k], str):
+            if not isinstance(v, str):
+                raise InputError(field, f"expected a string, got {_short(v)}")
+            continue
+        top = (hi or {}).get(k, 1e6)
+        x = _num(field, v, 0, top, lo_open=True)
+        params = {**params, k: x}
     return {**allowed, **params}
 
 
@@ -149,7 +160,7 @@ def cloud(count, seed, resolution=DEFAULT_RESOLUTION, **params):
 # --- vof: droplets found in a synthetic VoF field --------------------------------------
 
 def vof(count, seed, resolution=DEFAULT_RESOLUTION, **params):
-    p = _params("vof", params, {"threshold": 0.05})
+    p = _params("vof", params, {"threshold": 0.05}, hi={"threshold": 0.999})
     rng = np.random.default_rng(seed)
     grid, field = vofmod.synthetic_field(count, rng, p["threshold"])
     c, r = vofmod.droplets_from_vof(grid, field, p["threshold"])
@@ -221,18 +232,51 @@ DEFAULT_COUNTS = {"tire-spray": 10_000, "rain": 10_000, "cloud": 10_000, "vof": 
                   "hard-cases": 40}
 
 
-def generate(name, count=None, seed=0, resolution=None, params=None) -> Scene:
-    if name not in GENERATORS:
-        raise InputError("scene", f"unknown preset {name!r}; choose one of "
+# Peak bytes per requested droplet while generating (measured at 10^6: tire spray 0.28 GiB,
+# rain and cloud 0.12 GiB; vof at 2*10^5: 0.58 GiB), with a margin, so a count the machine
+# cannot hold is refused with the figure instead of dying of MemoryError half-way.
+BYTES_PER_DROPLET = {"tire-spray": 450, "rain": 250, "cloud": 250, "vof": 4500,
+                     "hard-cases": 250}
+
+
+def _available_bytes() -> int | None:
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return None
+
+
+def check_count(name, count, field="--particles") -> int:
+    """A droplet count this machine can generate, or InputError with the figure."""
+    n = _int(field, count, 1, MAX_DROPLETS)
+    need = n * BYTES_PER_DROPLET[name]
+    avail = _available_bytes()
+    if avail is not None and need > 0.8 * avail:
+        raise InputError(field, f"{n} droplets of '{name}' need about {need / 2**30:.1f} GiB to "
+                         f"generate, more than the {avail / 2**30:.1f} GiB available; ask for "
+                         "fewer")
+    return n
+
+
+def generate(name, count=None, seed=0, resolution=None, params=None, field=None) -> Scene:
+    """field: where the values came from, for error messages: None = the CLI (--particles,
+    --seed), 'droplets' = a scene file's [droplets] table."""
+    f_count, f_seed, f_name = (("droplets.count", "droplets.seed", "droplets.generator")
+                               if field else ("--particles", "--seed", "scene"))
+    if not isinstance(name, str) or name not in GENERATORS:
+        raise InputError(f_name, f"unknown preset {_short(name)}; choose one of "
                          f"{', '.join(GENERATORS)} (or a .toml scene file)")
-    count = DEFAULT_COUNTS[name] if count is None else count
-    if not isinstance(count, (int, np.integer)) or isinstance(count, bool) or count < 1:
-        raise InputError("particles", f"must be a positive integer, got {count!r}")
-    if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool) or seed < 0:
-        raise InputError("seed", f"must be a non-negative integer, got {seed!r}")
-    res = tuple(resolution) if resolution else DEFAULT_RESOLUTION
-    scene = GENERATORS[name](int(count), int(seed), res, **(params or {}))
-    source = {"generator": name, "count": int(count), "seed": int(seed),
-              "params": dict(params or {})}
+    count = check_count(name, DEFAULT_COUNTS[name] if count is None else count, f_count)
+    seed = _int(f_seed, seed, 0, 2**63 - 1)
+    res = check_resolution("--resolution" if field is None else "camera.resolution",
+                           tuple(resolution)) if resolution else DEFAULT_RESOLUTION
+    if not isinstance(params or {}, dict):
+        raise InputError("droplets.params", f"expected a table, got {_short(params)}")
+    scene = GENERATORS[name](count, seed, res, **(params or {}))
+    source = {"generator": name, "count": count, "seed": seed, "params": dict(params or {})}
     object.__setattr__(scene, "source", source)
     return scene

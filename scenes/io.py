@@ -16,26 +16,71 @@ import tomli_w
 from .errors import InputError
 from .generators import GENERATORS, generate
 from .model import (OCCLUDER_TYPES, Camera, Droplets, Environment, Material, Scene,
-                    Sun)
+                    Sun, _short, check_resolution)
 
 _PARTS = {"camera": Camera, "sun": Sun, "environment": Environment, "material": Material}
 
 
-def _build(cls, name, table):
+def _build(cls, name, table, base=None):
+    """cls from a TOML table; keys it does not give come from `base` (a generator's part)
+    or the class defaults. Unknown and missing keys are named."""
     if not isinstance(table, dict):
-        raise InputError(name, "expected a table")
-    fields = {f.name for f in dataclasses.fields(cls)}
+        raise InputError(name, f"expected a table, got {_short(table)}")
+    fields = {f.name: f for f in dataclasses.fields(cls)}
     for k in table:
         if k not in fields:
             raise InputError(f"{name}.{k}", f"unknown key; allowed: {', '.join(sorted(fields))}")
+    if base is not None:
+        table = {**{k: getattr(base, k) for k in fields}, **table}
+    missing = [k for k, f in fields.items() if k not in table
+               and f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING]
+    if missing:
+        raise InputError(f"{name}.{missing[0]}", f"missing key (required: {', '.join(missing)})")
     return cls(**table)
 
 
 def _occluder(i, table):
-    if not isinstance(table, dict) or table.get("type") not in OCCLUDER_TYPES:
-        raise InputError(f"occluders[{i}].type", f"must be one of {', '.join(OCCLUDER_TYPES)}")
+    kinds = ", ".join(OCCLUDER_TYPES)
+    if not isinstance(table, dict):
+        raise InputError(f"occluders[{i}]", f"expected a table with type = {kinds}")
+    kind = table.get("type")
+    if not isinstance(kind, str) or kind not in OCCLUDER_TYPES:
+        raise InputError(f"occluders[{i}].type", f"must be one of {kinds}; got {_short(kind)}")
     body = {k: v for k, v in table.items() if k != "type"}
-    return _build(OCCLUDER_TYPES[table["type"]], f"occluders[{i}]", body)
+    return _build(OCCLUDER_TYPES[kind], f"occluders[{i}]", body)
+
+
+def _keys(name, table, allowed):
+    for k in table:
+        if k not in allowed:
+            raise InputError(f"{name}.{k}", f"unknown key; allowed: {', '.join(allowed)}")
+
+
+def read_droplet_file(path: Path) -> Droplets:
+    """An .npz with arrays 'centers' (N x 3) and 'radii' (N), in metres."""
+    if not path.is_file():
+        raise InputError("droplets.file", f"no such file: {path}")
+    try:
+        z = np.load(path, allow_pickle=False)
+    except (ValueError, OSError, EOFError) as e:
+        raise InputError("droplets.file", f"{path} is not a readable .npz ({_short(str(e))})") \
+            from None
+    if not isinstance(z, np.lib.npyio.NpzFile):
+        raise InputError("droplets.file", f"{path} must be an .npz holding arrays 'centers' and "
+                         "'radii' (np.savez), not a single array")
+    with z:
+        missing = [k for k in ("centers", "radii") if k not in z.files]
+        if missing:
+            raise InputError("droplets.file", f"{path} has no array {missing[0]!r} (it has: "
+                             f"{', '.join(z.files) or 'none'})")
+        try:
+            centers, radii = z["centers"], z["radii"]
+        except (ValueError, OSError, EOFError) as e:
+            raise InputError("droplets.file", f"{path} is damaged ({_short(str(e))})") from None
+    d = Droplets(centers, radii)
+    if not len(d):
+        raise InputError("droplets.file", f"{path} holds no droplets")
+    return d
 
 
 def scene_from_dict(doc: dict, base_dir: Path = Path(".")) -> Scene:
@@ -49,34 +94,33 @@ def scene_from_dict(doc: dict, base_dir: Path = Path(".")) -> Scene:
                          "or file = 'droplets.npz'")
     base = None
     if "generator" in dspec:
-        for k in dspec:
-            if k not in ("generator", "count", "seed", "params"):
-                raise InputError(f"droplets.{k}", "unknown key; allowed: generator, count, "
-                                 "seed, params")
+        _keys("droplets", dspec, ("generator", "count", "seed", "params"))
         cam = doc.get("camera", {})
         res = cam.get("resolution") if isinstance(cam, dict) else None
-        base = generate(dspec["generator"], dspec.get("count"), dspec.get("seed", 0),
-                        res, dspec.get("params"))
+        if res is not None:
+            res = check_resolution("camera.resolution", res)
+        params = dspec.get("params", {})
+        if not isinstance(params, dict):
+            raise InputError("droplets.params", f"expected a table, got {_short(params)}")
+        base = generate(dspec["generator"], dspec.get("count"), dspec.get("seed", 0), res,
+                        params, field="droplets")
         droplets, source = base.droplets, base.source
     elif "file" in dspec:
-        path = (base_dir / str(dspec["file"])).resolve()
-        try:
-            with np.load(path) as z:
-                centers, radii = z["centers"], z["radii"]
-        except FileNotFoundError:
-            raise InputError("droplets.file", f"no such file: {path}") from None
-        except (KeyError, ValueError, OSError) as e:
-            raise InputError("droplets.file", f"{path} must be an .npz with arrays 'centers' "
-                             f"and 'radii' ({e})") from None
-        droplets = Droplets(centers, radii)
-        source = dict(dspec.get("source", {}))
+        _keys("droplets", dspec, ("file", "source"))
+        if not isinstance(dspec["file"], str):
+            raise InputError("droplets.file", f"expected a path string, got "
+                             f"{_short(dspec['file'])}")
+        droplets = read_droplet_file((base_dir / dspec["file"]).resolve())
+        source = dspec.get("source", {})
+        if not isinstance(source, dict):
+            raise InputError("droplets.source", f"expected a table, got {_short(source)}")
     else:
         raise InputError("droplets", "give generator = NAME or file = 'droplets.npz'")
 
     parts = {}
     for key, cls in _PARTS.items():
         if key in doc:
-            parts[key] = _build(cls, key, doc[key])
+            parts[key] = _build(cls, key, doc[key], getattr(base, key, None))
         elif base is not None:
             parts[key] = getattr(base, key)
         elif key == "camera":
@@ -90,10 +134,13 @@ def scene_from_dict(doc: dict, base_dir: Path = Path(".")) -> Scene:
         occluders = tuple(_occluder(i, t) for i, t in enumerate(occ))
     else:
         occluders = base.occluders if base is not None else ()
-    name = str(doc.get("name", base.name if base is not None else "scene"))
+    name = doc.get("name", base.name if base is not None else "scene")
+    if not isinstance(name, str) or not name.strip() or len(name) > 200:
+        raise InputError("name", f"expected a non-empty string of at most 200 characters, got "
+                         f"{_short(name)}")
     return Scene(name, parts["camera"], droplets, sun=parts["sun"],
                  environment=parts["environment"], material=parts["material"],
-                 occluders=occluders, source=source)
+                 occluders=occluders, source=dict(source))
 
 
 def load(path) -> Scene:
@@ -103,7 +150,9 @@ def load(path) -> Scene:
             doc = tomllib.load(f)
     except FileNotFoundError:
         raise InputError("scene", f"no such file: {path}") from None
-    except tomllib.TOMLDecodeError as e:
+    except IsADirectoryError:
+        raise InputError("scene", f"{path} is a folder; give a .toml scene file") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
         raise InputError("scene", f"{path} is not valid TOML: {e}") from None
     return scene_from_dict(doc, path.parent)
 
@@ -139,13 +188,16 @@ def _atomic_write(path: Path, write):
             tmp.unlink()
 
 
-def save(scene: Scene, toml_path) -> tuple[Path, Path]:
-    """Write FILE.toml and FILE.npz beside it (atomically)."""
+def save(scene: Scene, toml_path, npz_name: str | None = None) -> tuple[Path, Path]:
+    """Write FILE.toml and its droplets (FILE.npz, or npz_name) beside it, atomically."""
     toml_path = Path(toml_path)
     if toml_path.suffix != ".toml":
         raise InputError("--out", f"must end in .toml, got {toml_path}")
-    toml_path.parent.mkdir(parents=True, exist_ok=True)
-    npz_path = toml_path.with_suffix(".npz")
+    try:
+        toml_path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise InputError("--out", f"cannot create {toml_path.parent}: {e.strerror}") from None
+    npz_path = toml_path.with_name(npz_name) if npz_name else toml_path.with_suffix(".npz")
 
     def write_npz(tmp):
         with open(tmp, "wb") as f:
@@ -157,31 +209,73 @@ def save(scene: Scene, toml_path) -> tuple[Path, Path]:
     return toml_path, npz_path
 
 
-def parse_resolution(text):
+# --- the frozen scene of a run ---------------------------------------------------------------
+# A run (and each sweep point) writes its scene once into its folder; every worker, shard,
+# cache key and report reads that copy, never a spec to re-derive (a re-derived scene is how an
+# edited scene file got replaced by its regenerated source).
+
+FROZEN = "scene.toml"
+FROZEN_DROPLETS = "droplets.npz"
+
+
+def freeze(scene: Scene, folder) -> Path:
+    """Write scene.toml + droplets.npz into folder (atomically); returns the .toml path.
+    A folder that already holds this scene is left as it is."""
+    toml = Path(folder) / FROZEN
+    if toml.exists():
+        try:
+            if load(toml).id == scene.id:
+                return toml
+        except InputError:
+            pass                    # damaged: write it again
+    save(scene, toml, FROZEN_DROPLETS)
+    if load(toml).id != scene.id:          # the round trip is bit-exact by design: check it
+        raise RuntimeError(f"frozen scene {toml} does not reload as {scene.id}")
+    return toml
+
+
+def load_frozen(path, scene_id: str | None = None) -> Scene:
+    """A frozen scene, checked against the id the run recorded for it."""
+    scene = load(path)
+    if scene_id is not None and scene.id != scene_id:
+        raise InputError("scene", f"{path} holds scene {scene.id}, but the run recorded "
+                         f"{scene_id}: the run folder was modified; re-run it")
+    return scene
+
+
+def parse_resolution(text, field="--resolution"):
     try:
         w, h = (int(x) for x in str(text).lower().split("x"))
     except ValueError:
-        raise InputError("--resolution", f"expected WIDTHxHEIGHT like 640x360, got {text!r}") \
-            from None
-    return (w, h)
+        raise InputError(field, f"expected WIDTHxHEIGHT like 640x360, got {text!r}") from None
+    return check_resolution(field, (w, h))
 
 
 def scene_from_arg(arg: str, particles=None, seed=None, resolution=None) -> Scene:
-    """A .toml path or a preset name ('tire-spray', 'hard-cases:close-corner', ...)."""
+    """A .toml path or a preset name ('tire-spray', 'hard-cases:close-corner', ...).
+
+    For a scene file, --resolution replaces its camera's resolution and --particles/--seed
+    regenerate only its droplets (from its [droplets] source generator); every other field
+    stays as the file says."""
     if arg.endswith(".toml") or os.path.sep in arg:
         scene = load(arg)
-        if particles is not None or seed is not None or resolution is not None:
-            if not scene.source.get("generator"):
-                raise InputError("--particles", "a scene with droplets from a file cannot be "
-                                 "regenerated; drop --particles/--seed/--resolution")
+        if particles is not None or seed is not None:
             src = scene.source
-            return generate(src["generator"], particles or src["count"],
-                            src["seed"] if seed is None else seed,
-                            resolution or scene.camera.resolution, src.get("params"))
+            if not src.get("generator"):
+                flag = "--particles" if particles is not None else "--seed"
+                raise InputError(flag, f"{arg} takes its droplets from a file, not from a "
+                                 "generator: drop --particles/--seed (--resolution works)")
+            gen = generate(src["generator"], src["count"] if particles is None else particles,
+                           src.get("seed", 0) if seed is None else seed,
+                           resolution or scene.camera.resolution, src.get("params"))
+            scene = dataclasses.replace(scene, droplets=gen.droplets, source=gen.source)
+        if resolution is not None:
+            cam = dataclasses.replace(scene.camera, resolution=tuple(resolution))
+            scene = dataclasses.replace(scene, camera=cam)
         return scene
     name, _, case = arg.partition(":")
     params = {"case": case} if case else None
     if name not in GENERATORS:
         raise InputError("scene", f"unknown preset {arg!r}; choose one of "
                          f"{', '.join(GENERATORS)} or give a .toml scene file")
-    return generate(name, particles, seed or 0, resolution, params)
+    return generate(name, particles, 0 if seed is None else seed, resolution, params)

@@ -13,15 +13,24 @@ from . import shapes
 
 MAX_DROPLETS = 20_000_000
 MAX_RESOLUTION = 16384
+# Bounds that keep every later computation finite in float32/float64 (a position of 1e300
+# overflows the view transform; a radiance of 1e300 overflows the tone map).
+MAX_COORD = 1e6          # metres
+MAX_RADIANCE = 1e6       # any RGB radiance or irradiance
+MAX_ABSORPTION = 1e6     # 1/m
 
 
 # --- small validators -------------------------------------------------------------------
 
 def _num(name, v, lo=-math.inf, hi=math.inf, lo_open=False) -> float:
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer,
+                                                              np.floating)):
+        raise InputError(name, f"expected a number, got {_short(v)}")
     try:
         x = float(v)
-    except (TypeError, ValueError):
-        raise InputError(name, f"expected a number, got {v!r}") from None
+    except OverflowError:
+        raise InputError(name, f"must be in [{lo:g}, {hi:g}], got an integer of "
+                         f"{len(str(abs(int(v))))} digits") from None
     if not math.isfinite(x):
         raise InputError(name, f"must be finite, got {v!r}")
     if x < lo or (lo_open and x == lo) or x > hi:
@@ -30,11 +39,29 @@ def _num(name, v, lo=-math.inf, hi=math.inf, lo_open=False) -> float:
     return x
 
 
+def _short(v) -> str:
+    """repr of a bad value, cut so an error message stays one readable line."""
+    r = repr(v).replace("\n", " ")
+    return r if len(r) <= 60 else r[:57] + "..."
+
+
+def _int(name, v, lo, hi) -> int:
+    """An integer given as one (TOML and the CLI give ints; 9.7 or true is a mistake)."""
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)):
+        raise InputError(name, f"expected an integer, got {_short(v)}")
+    if not lo <= v <= hi:
+        shown = v if abs(v) < 10 ** 15 else f"an integer of {len(str(abs(int(v))))} digits"
+        raise InputError(name, f"must be in [{lo:g}, {hi:g}], got {shown}")
+    return int(v)
+
+
 def _vec(name, v, n=3, lo=-math.inf, hi=math.inf) -> tuple:
+    if isinstance(v, (str, bytes, dict)):
+        raise InputError(name, f"expected a list of {n} numbers, got {_short(v)}")
     try:
         items = list(v)
     except TypeError:
-        raise InputError(name, f"expected a list of {n} numbers, got {v!r}") from None
+        raise InputError(name, f"expected a list of {n} numbers, got {_short(v)}") from None
     if len(items) != n:
         raise InputError(name, f"expected {n} numbers, got {len(items)}")
     return tuple(_num(f"{name}[{i}]", x, lo, hi) for i, x in enumerate(items))
@@ -55,11 +82,22 @@ def unit(v) -> np.ndarray:
 
 def _choice(name, v, allowed) -> str:
     if v not in allowed:
-        raise InputError(name, f"must be one of {', '.join(allowed)}; got {v!r}")
+        raise InputError(name, f"must be one of {', '.join(allowed)}; got {_short(v)}")
     return v
 
 
 # --- scene parts ---------------------------------------------------------------------------
+
+def check_resolution(name, res) -> tuple:
+    if not (isinstance(res, (list, tuple)) and len(res) == 2
+            and all(isinstance(r, (int, np.integer)) and not isinstance(r, bool) for r in res)):
+        raise InputError(name, f"expected [width, height] integers, got {_short(res)}")
+    w, h = res
+    if not (8 <= w <= MAX_RESOLUTION and 8 <= h <= MAX_RESOLUTION):
+        raise InputError(name, f"width and height must be in [8, {MAX_RESOLUTION}], got "
+                         f"{_short(w)}x{_short(h)}")
+    return (int(w), int(h))
+
 
 @dataclass(frozen=True)
 class Camera:
@@ -73,21 +111,13 @@ class Camera:
 
     def __post_init__(self):
         s = object.__setattr__
-        s(self, "position", _vec("camera.position", self.position))
-        s(self, "target", _vec("camera.target", self.target))
+        s(self, "position", _vec("camera.position", self.position, lo=-MAX_COORD, hi=MAX_COORD))
+        s(self, "target", _vec("camera.target", self.target, lo=-MAX_COORD, hi=MAX_COORD))
         s(self, "up", _unit("camera.up", self.up))
         s(self, "fov_y_deg", _num("camera.fov_y_deg", self.fov_y_deg, 0, 170, lo_open=True))
-        res = self.resolution
-        if not (isinstance(res, (list, tuple)) and len(res) == 2
-                and all(isinstance(r, (int, np.integer)) and not isinstance(r, bool) for r in res)):
-            raise InputError("camera.resolution", f"expected [width, height] integers, got {res!r}")
-        w, h = int(res[0]), int(res[1])
-        if not (8 <= w <= MAX_RESOLUTION and 8 <= h <= MAX_RESOLUTION):
-            raise InputError("camera.resolution",
-                             f"width and height must be in [8, {MAX_RESOLUTION}], got {w}x{h}")
-        s(self, "resolution", (w, h))
-        s(self, "near", _num("camera.near", self.near, 0, math.inf, lo_open=True))
-        s(self, "far", _num("camera.far", self.far, 0, math.inf, lo_open=True))
+        s(self, "resolution", check_resolution("camera.resolution", self.resolution))
+        s(self, "near", _num("camera.near", self.near, 0, MAX_COORD, lo_open=True))
+        s(self, "far", _num("camera.far", self.far, 0, MAX_COORD, lo_open=True))
         if self.far <= self.near:
             raise InputError("camera.far", f"must be greater than camera.near ({self.near:g})")
         fwd = np.subtract(self.target, self.position)
@@ -162,7 +192,7 @@ class Sun:
     def __post_init__(self):
         s = object.__setattr__
         s(self, "direction", _unit("sun.direction", self.direction))
-        s(self, "irradiance", _vec("sun.irradiance", self.irradiance, lo=0))
+        s(self, "irradiance", _vec("sun.irradiance", self.irradiance, lo=0, hi=MAX_RADIANCE))
         s(self, "angular_radius_deg", _num("sun.angular_radius_deg", self.angular_radius_deg,
                                            0, 20, lo_open=True))
 
@@ -180,8 +210,9 @@ class Environment:
         s = object.__setattr__
         s(self, "type", _choice("environment.type", self.type, ("sky", "none")))
         for name in ("zenith", "horizon", "ground"):
-            s(self, name, _vec(f"environment.{name}", getattr(self, name), lo=0))
-        s(self, "intensity", _num("environment.intensity", self.intensity, 0))
+            s(self, name, _vec(f"environment.{name}", getattr(self, name), lo=0,
+                               hi=MAX_RADIANCE))
+        s(self, "intensity", _num("environment.intensity", self.intensity, 0, MAX_RADIANCE))
 
 
 @dataclass(frozen=True)
@@ -197,7 +228,8 @@ class Material:
     def __post_init__(self):
         s = object.__setattr__
         s(self, "ior", _num("material.ior", self.ior, 1.0001, 3.0))
-        s(self, "absorption", _vec("material.absorption", self.absorption, lo=0))
+        s(self, "absorption", _vec("material.absorption", self.absorption, lo=0,
+                                            hi=MAX_ABSORPTION))
         s(self, "roughness", _num("material.roughness", self.roughness, 0.001, 1.0))
         s(self, "diffuse_weight", _num("material.diffuse_weight", self.diffuse_weight, 0, 1))
 
@@ -211,10 +243,13 @@ class Checker:
 
     def __post_init__(self):
         s = object.__setattr__
-        s(self, "a", _vec("texture.a", self.a, lo=0))
-        s(self, "b", _vec("texture.b", self.b, lo=0))
-        c = _vec("texture.cells", self.cells, n=2, lo=1, hi=4096)
-        s(self, "cells", (int(c[0]), int(c[1])))
+        s(self, "a", _vec("texture.a", self.a, lo=0, hi=MAX_RADIANCE))
+        s(self, "b", _vec("texture.b", self.b, lo=0, hi=MAX_RADIANCE))
+        if isinstance(self.cells, (str, bytes, dict)) or not hasattr(self.cells, "__len__") \
+                or len(self.cells) != 2:
+            raise InputError("texture.cells", f"expected [u, v] integers, got {_short(self.cells)}")
+        s(self, "cells", tuple(_int(f"texture.cells[{i}]", c, 1, 4096)
+                               for i, c in enumerate(self.cells)))
 
     def bake(self, size: int = 256) -> np.ndarray:
         """H x W x 3 float32; row 0 is v = 0. Sampled with nearest filtering by every backend."""
@@ -229,11 +264,12 @@ def _texture(name, t):
     if isinstance(t, Checker):
         return t
     if isinstance(t, dict):
-        try:
-            return Checker(**t)
-        except TypeError as e:
-            raise InputError(name, f"unknown texture key ({e}); allowed: a, b, cells") from None
-    raise InputError(name, "expected a checker texture table {a, b, cells}")
+        unknown = sorted(set(t) - {"a", "b", "cells"})
+        if unknown:
+            raise InputError(f"{name}.{unknown[0]}", "unknown texture key; allowed: a, b, cells")
+        return Checker(**t)
+    raise InputError(name, f"expected a checker texture table {{a, b, cells}}, got "
+                     f"{_short(t)}")
 
 
 @dataclass(frozen=True)
@@ -246,9 +282,9 @@ class Plane:
 
     def __post_init__(self):
         s = object.__setattr__
-        s(self, "center", _vec("plane.center", self.center))
+        s(self, "center", _vec("plane.center", self.center, lo=-MAX_COORD, hi=MAX_COORD))
         s(self, "normal", _unit("plane.normal", self.normal))
-        s(self, "size", _vec("plane.size", self.size, n=2, lo=1e-6))
+        s(self, "size", _vec("plane.size", self.size, n=2, lo=1e-6, hi=MAX_COORD))
         s(self, "texture", _texture("plane.texture", self.texture))
 
     def mesh(self):
@@ -264,8 +300,8 @@ class Box:
 
     def __post_init__(self):
         s = object.__setattr__
-        s(self, "center", _vec("box.center", self.center))
-        s(self, "size", _vec("box.size", self.size, lo=1e-6))
+        s(self, "center", _vec("box.center", self.center, lo=-MAX_COORD, hi=MAX_COORD))
+        s(self, "size", _vec("box.size", self.size, lo=1e-6, hi=MAX_COORD))
         s(self, "texture", _texture("box.texture", self.texture))
 
     def mesh(self):
@@ -284,12 +320,12 @@ class Cylinder:
 
     def __post_init__(self):
         s = object.__setattr__
-        s(self, "center", _vec("cylinder.center", self.center))
+        s(self, "center", _vec("cylinder.center", self.center, lo=-MAX_COORD, hi=MAX_COORD))
         s(self, "axis", _unit("cylinder.axis", self.axis))
-        s(self, "radius", _num("cylinder.radius", self.radius, 0, lo_open=True))
-        s(self, "length", _num("cylinder.length", self.length, 0, lo_open=True))
+        s(self, "radius", _num("cylinder.radius", self.radius, 0, MAX_COORD, lo_open=True))
+        s(self, "length", _num("cylinder.length", self.length, 0, MAX_COORD, lo_open=True))
         s(self, "texture", _texture("cylinder.texture", self.texture))
-        s(self, "segments", int(_num("cylinder.segments", self.segments, 8, 4096)))
+        s(self, "segments", _int("cylinder.segments", self.segments, 8, 4096))
 
     def mesh(self):
         return shapes.cylinder_mesh(self.center, unit(self.axis), self.radius, self.length,
@@ -299,12 +335,23 @@ class Cylinder:
 OCCLUDER_TYPES = {"plane": Plane, "box": Box, "cylinder": Cylinder}
 
 
+def _real_array(name, a) -> np.ndarray:
+    try:
+        a = np.asarray(a)
+    except (ValueError, TypeError) as e:        # ragged lists
+        raise InputError(name, f"expected a numeric array ({e})") from None
+    if a.dtype == bool or not (np.issubdtype(a.dtype, np.integer)
+                               or np.issubdtype(a.dtype, np.floating)):
+        raise InputError(name, f"expected real numbers, got an array of {a.dtype}")
+    return a
+
+
 class Droplets:
     """Centres (N,3) and radii (N,) as float32, read-only."""
 
     def __init__(self, centers, radii):
-        c = np.asarray(centers)
-        r = np.asarray(radii)
+        c = _real_array("droplets.centers", centers)
+        r = _real_array("droplets.radii", radii)
         if c.ndim != 2 or c.shape[1] != 3:
             raise InputError("droplets.centers", f"expected an N x 3 array, got shape {c.shape}")
         if r.shape != (c.shape[0],):
@@ -313,12 +360,15 @@ class Droplets:
             raise InputError("droplets", f"at most {MAX_DROPLETS} droplets, got {c.shape[0]}")
         c = np.ascontiguousarray(c, dtype=np.float32)
         r = np.ascontiguousarray(r, dtype=np.float32)
-        if not np.isfinite(c).all():
-            raise InputError("droplets.centers", f"must be finite (first bad index "
-                             f"{int(np.argmin(np.isfinite(c).all(axis=1)))})")
-        if not (np.isfinite(r).all() and (r > 0).all()):
-            bad = int(np.argmin(np.isfinite(r) & (r > 0)))
-            raise InputError("droplets.radii", f"must be finite and > 0 (index {bad}: {r[bad]!r})")
+        good = (np.abs(c) <= MAX_COORD).all(axis=1)      # False for NaN too
+        if not good.all():
+            raise InputError("droplets.centers", f"must be finite and within +-{MAX_COORD:g} m "
+                             f"(first bad index {int(np.argmin(good))})")
+        good = (r > 0) & (r <= MAX_COORD)
+        if not good.all():
+            bad = int(np.argmin(good))
+            raise InputError("droplets.radii", f"must be finite and in (0, {MAX_COORD:g}] m "
+                             f"(index {bad}: {r[bad]!r})")
         c.setflags(write=False)
         r.setflags(write=False)
         self.centers, self.radii = c, r

@@ -41,3 +41,11 @@ def run_cli(*args, cwd=None):
     """Run the installed CLI as a user would; returns CompletedProcess."""
     return subprocess.run([sys.executable, "-m", "harness.cli", *map(str, args)],
                           capture_output=True, text=True, cwd=cwd)
+
+
+def frozen(folder, arg="hard-cases:grazing-sun", particles=None, seed=None, resolution=None):
+    """A job's scene reference: the scene frozen into folder, as a run does it."""
+    from pathlib import Path
+    from scenes import io
+    scene = io.scene_from_arg(arg, particles, seed, resolution)
+    return {"scene": str(io.freeze(scene, Path(folder)).resolve()), "scene_id": scene.id}

@@ -8,14 +8,18 @@ import numpy as np
 import pytest
 
 from harness import converge as cv
-from tests.conftest import run_cli
+from tests.conftest import frozen, run_cli
 
 pytestmark = [pytest.mark.mitsuba, pytest.mark.usefixtures("need_mitsuba")]
-SPEC = {"scene": "hard-cases:grazing-sun", "particles": 6, "seed": 0, "resolution": [48, 27]}
 GT = {"max_depth": 16}
 
 
-def _shards(tmp_path, seeds, spp, spec=SPEC, gt=GT, sub="s"):
+def grazing(folder):
+    return frozen(folder / "scene", "hard-cases:grazing-sun", 6, 0, (48, 27))
+
+
+def _shards(tmp_path, seeds, spp, spec=None, gt=GT, sub="s"):
+    spec = spec or grazing(tmp_path)
     jobs = [cv.shard_job(spec, gt, s, spp, tmp_path / sub, coverage=i == 0)
             for i, s in enumerate(seeds)]
     return cv.load(cv.run_shards(jobs))
@@ -29,7 +33,7 @@ def test_shards_equal_one_render_in_distribution(tmp_path):
     single = _shards(tmp_path, [300], 48, sub="one")[0]         # one render of 48 spp
     assert cv.z_test(m, v, m2, v2, dof=5)["passed"]
     assert cv.z_test(m, v, single, v2, dof=5)["passed"]         # v2: the variance at 48 spp
-    changed = dict(SPEC, scene="cloud", particles=300)           # another scene must fail
+    changed = frozen(tmp_path / "cloud", "cloud", 300, 0, (48, 27))  # another scene must fail
     bad = _shards(tmp_path, range(400, 406), 8, spec=changed, sub="bad")
     mb, vb = cv.mean_and_variance(bad)
     r = cv.z_test(m, v, mb, vb, dof=5)
@@ -37,11 +41,11 @@ def test_shards_equal_one_render_in_distribution(tmp_path):
 
 
 def test_convergence_stops_at_the_target(tmp_path):
-    r = cv.converge(SPEC, GT, tmp_path, target=0.9, shard_spp=4, max_spp=1024, first_round=2)
+    r = cv.converge(grazing(tmp_path), GT, tmp_path, target=0.9, shard_spp=4, max_spp=1024, first_round=2)
     assert r["converged"] and r["floor"]["ssim_droplets"] >= 0.9
     if len(r["history"]) > 1:                                    # not far past it: the round
         assert r["history"][-2]["ssim_droplets"] < 0.9           # before was still below
-    r2 = cv.converge(SPEC, GT, tmp_path / "b", target=0.99999, shard_spp=4, max_spp=16, first_round=2)
+    r2 = cv.converge(grazing(tmp_path), GT, tmp_path / "b", target=0.99999, shard_spp=4, max_spp=16, first_round=2)
     assert not r2["converged"] and r2["spp"] == 16               # budget ran out: said so
 
 
@@ -63,11 +67,11 @@ def test_local_cluster_matches_local_and_survives_a_killed_worker(tmp_path, monk
     monkeypatch.setenv("DROPBENCH_GT_CACHE", str(tmp_path / "cache2"))   # no cache sharing
     client = cv.local_client(workers=2)
     try:
-        jobs = [cv.shard_job(SPEC, GT, s, 4, tmp_path / "dask") for s in range(500, 504)]
+        jobs = [cv.shard_job(grazing(tmp_path), GT, s, 4, tmp_path / "dask") for s in range(500, 504)]
         futs = cv.run_shards(jobs, client)
         assert np.array_equal(cv.load(futs), local)             # same seeds, same means
         # a worker killed mid-run: its shard is retried elsewhere, nothing is lost
-        jobs = [cv.shard_job(SPEC, GT, s, 8, tmp_path / "kill") for s in range(600, 606)]
+        jobs = [cv.shard_job(grazing(tmp_path), GT, s, 8, tmp_path / "kill") for s in range(600, 606)]
         from distributed import as_completed
         fs = [client.submit(cv._run, j, 600, retries=3, pure=False) for j in jobs]
         time.sleep(1.5)
@@ -83,11 +87,11 @@ def test_local_cluster_matches_local_and_survives_a_killed_worker(tmp_path, monk
 
 def test_batched_shards_equal_single_shard_jobs(tmp_path, monkeypatch):
     seeds = (700, 701, 702)
-    jobs = [cv.shard_job(SPEC, GT, s, 4, tmp_path / "one", coverage=i == 0)
+    jobs = [cv.shard_job(grazing(tmp_path), GT, s, 4, tmp_path / "one", coverage=i == 0)
             for i, s in enumerate(seeds)]
     singles = [cv._run(j, 600)[0] for j in jobs]                # a process per shard
     monkeypatch.setenv("DROPBENCH_GT_CACHE", str(tmp_path / "cache2"))   # render them again
-    batched = [cv.shard_job(SPEC, GT, s, 4, tmp_path / "batch", coverage=i == 0)
+    batched = [cv.shard_job(grazing(tmp_path), GT, s, 4, tmp_path / "batch", coverage=i == 0)
                for i, s in enumerate(seeds)]
     (b,) = cv.batch(batched, 1)
     assert len(b["shards"]) == 3
@@ -145,9 +149,9 @@ def test_dropletpath_agrees_with_volpath_in_distribution(tmp_path):
     """The analytic Beer-Lambert integrator against Mitsuba's volpath with an albedo-0
     medium (same expectation, transmittance sampled): a GT regression test in the sense
     of the z-test. A big absorbing droplet, where the two differ most in variance."""
-    spec = {"scene": "hard-cases:close-corner", "seed": 0, "resolution": [64, 36]}
-    dp, (m1, v1) = _gt_shards(tmp_path, spec, {**GT, "integrator": "dropletpath"}, "dp")
-    vp, (m2, v2) = _gt_shards(tmp_path, spec, {**GT, "integrator": "volpath"}, "vp")
+    close = frozen(tmp_path / "scene", "hard-cases:close-corner", None, 0, (64, 36))
+    dp, (m1, v1) = _gt_shards(tmp_path, close, {**GT, "integrator": "dropletpath"}, "dp")
+    vp, (m2, v2) = _gt_shards(tmp_path, close, {**GT, "integrator": "volpath"}, "vp")
     assert cv.z_test(m1, v1, m2, v2, dof=7)["passed"]
     mask = np.load(tmp_path / "dp" / "shard-900" / "coverage.npy") > 0.5
     assert mask.sum() > 100
@@ -159,7 +163,7 @@ def test_dropletpath_agrees_with_volpath_in_distribution(tmp_path):
     clear = tmp_path / "half.toml"
     import dataclasses as dc
     from scenes import io as scene_io
-    sc = scene_io.scene_from_arg(spec["scene"], None, 0, (64, 36))
+    sc = scene_io.load(close["scene"])
     scene_io.save(dc.replace(sc, material=dc.replace(
         sc.material, absorption=tuple(0.5 * a for a in sc.material.absorption))), clear)
     hp, _ = _gt_shards(tmp_path, {"scene": str(clear)}, {**GT, "integrator": "dropletpath"},
@@ -195,7 +199,7 @@ def test_knobs_bad_list_is_one_line_exit_2(tmp_path):
 
 def test_knobs_without_a_droplet_region_say_so(tmp_path, need_gl):
     p = run_cli("knobs", "hard-cases:subpixel-far", "--particles", "3", "--resolution", "48x27",
-                "--sun", "0.5", "--roughness", "0.02", "--shards", "2", "--shard-spp", "2",
+                "--sun", "0.5", "--roughness", "0.02", "--shards", "6", "--shard-spp", "2",
                 "--results", tmp_path)
     assert p.returncode == 2 and "no droplet region" in p.stderr and "Traceback" not in p.stderr
 
@@ -204,7 +208,7 @@ def test_knobs_without_a_droplet_region_say_so(tmp_path, need_gl):
 def test_shards_go_only_to_workers_with_the_asked_resources(tmp_path):
     from distributed import Client
     from scenes import InputError
-    jobs = [cv.shard_job(SPEC, GT, s, 4, tmp_path / "r") for s in range(800, 803)]
+    jobs = [cv.shard_job(grazing(tmp_path), GT, s, 4, tmp_path / "r") for s in range(800, 803)]
     plain = cv.local_client(workers=1)
     try:
         with pytest.raises(InputError, match="GPU=1"):         # nobody offers it: said so
