@@ -12,12 +12,13 @@ from pathlib import Path
 
 from scenes import InputError
 
-_UNSAFE = re.compile(r"[^A-Za-z0-9._=,+-]+")
+_UNSAFE = re.compile(r"[^A-Za-z0-9._=,+-]+|\.{2,}")
 
 
 def slug(text: str, limit: int = 100) -> str:
-    """Any text as one safe path component: no separators, no leading dot, bounded length."""
-    s = _UNSAFE.sub("_", str(text)).lstrip(".") or "_"
+    """Any text as one safe path component: no separators, no '..', no leading dot, bounded
+    length."""
+    s = re.sub("_{2,}", "_", _UNSAFE.sub("_", str(text))).lstrip(".") or "_"
     return s[:limit]
 
 

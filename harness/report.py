@@ -308,6 +308,7 @@ def rebuild(run_dir: Path) -> Path:
     name, doc = read_summary(run_dir)
     try:
         return (write_sweep if name == "sweep.json" else write_run)(Path(run_dir), doc)
-    except (KeyError, TypeError, FileNotFoundError, ValueError) as e:
+    except (KeyError, TypeError, AttributeError, IndexError, FileNotFoundError,
+            ValueError) as e:
         raise InputError("folder", f"{Path(run_dir) / name} is incomplete or damaged "
                          f"({type(e).__name__}: {e}); re-run to rewrite it") from None

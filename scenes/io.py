@@ -47,7 +47,13 @@ def _occluder(i, table):
     if not isinstance(kind, str) or kind not in OCCLUDER_TYPES:
         raise InputError(f"occluders[{i}].type", f"must be one of {kinds}; got {_short(kind)}")
     body = {k: v for k, v in table.items() if k != "type"}
-    return _build(OCCLUDER_TYPES[kind], f"occluders[{i}]", body)
+    try:
+        return _build(OCCLUDER_TYPES[kind], f"occluders[{i}]", body)
+    except InputError as e:           # 'cylinder.radius', 'texture.cells[0]': say which one
+        rest = e.field.split(".", 1)[1] if e.field.startswith(kind + ".") else e.field
+        if rest.startswith(f"occluders[{i}]"):
+            raise
+        raise InputError(f"occluders[{i}].{rest}", e.message) from None
 
 
 def _keys(name, table, allowed):

@@ -168,8 +168,13 @@ def test_bad_settings_fail_before_rendering(tmp_path):
     assert not list(tmp_path.rglob("*.npy"))
 
 
-@pytest.mark.skipif(not Path("/usr/bin/chromium").exists(), reason="chromium not installed")
 def test_report_renders_in_headless_chromium(tmp_path):
+    # `./dropbench test` installs Chromium; in CI its absence is a failed set-up, not a skip
+    if not Path("/usr/bin/chromium").exists():
+        if os.environ.get("CI"):
+            pytest.fail("chromium is not installed: the test set-up (scripts/setup.sh --test) "
+                        "should have installed it")
+        pytest.skip("chromium not installed (./dropbench test installs it)")
     p = run_cli("run", "cloud", *TINY, "--no-gt", "--results", tmp_path, "--name", "c")
     assert p.returncode == 0, p.stderr
     shot = tmp_path / "shot.png"

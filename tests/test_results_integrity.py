@@ -1,0 +1,254 @@
+"""Results you can trust: runs never collide or escape --results, a folder is resumed only by
+the same arguments (failed entries rendered again), the GT cache serves only intact entries,
+no worker outlives its run, result files are readable, run folders can be moved, and an
+installed (non-editable) dropbench renders."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from harness import folders, gt_cache
+from tests.conftest import run_cli
+
+pytestmark = pytest.mark.usefixtures("need_gl")
+ROOT = Path(__file__).resolve().parents[1]
+TINY = ["--particles", "60", "--resolution", "48x27", "--set", "warmup=0", "--set", "frames=1"]
+IMP = ["--backend", "gl-impostor"]
+
+
+def _summary(d):
+    return json.loads((d / "summary.json").read_text())
+
+
+def test_sweep_folders_depend_on_scene_args_not_flag_order(tmp_path):
+    def sweep(*extra):
+        p = run_cli("--json", "sweep", "cloud", *TINY, *IMP, "--no-gt", "--results", tmp_path,
+                    *extra)
+        assert p.returncode == 0, p.stderr
+        return Path(json.loads(p.stdout)["sweep"]).name
+    a = sweep("--grid", "frames=1,2", "--grid", "warmup=0")
+    b = sweep("--grid", "warmup=0", "--grid", "frames=1,2")
+    c = sweep("--grid", "frames=1,2", "--grid", "warmup=0", "--particles", "80")
+    d = sweep("--grid", "frames=1,2", "--grid", "warmup=0", "--seed", "3")
+    e = sweep("--grid", "frames=1,2", "--grid", "warmup=0", "--resolution", "40x30")
+    assert a == b and len({a, c, d, e}) == 4
+    counts = {json.loads(p.read_text())["entries"]["gl-impostor"]["scene"]["droplets"]
+              for p in (tmp_path / c).glob("points/*/point.json")}
+    assert counts == {80}
+
+
+def test_run_name_is_resumed_only_by_the_same_arguments(tmp_path):
+    args = ["run", "cloud", *TINY, *IMP, "--no-gt", "--results", tmp_path, "--name", "x"]
+    assert run_cli(*args).returncode == 0
+    first = (tmp_path / "x" / "gl-impostor" / "run.json").read_text()
+    p = run_cli(*args)                                           # same: resumed, kept
+    assert p.returncode == 0 and "resumed" in p.stderr
+    assert (tmp_path / "x" / "gl-impostor" / "run.json").read_text() == first
+    for other in (["--particles", "61"], ["--set", "frames=2"], ["--seed", "2"]):
+        p = run_cli(*args, *other)
+        assert p.returncode == 2 and "other arguments" in p.stderr, p.stderr
+    assert (tmp_path / "x" / "gl-impostor" / "run.json").read_text() == first
+
+
+def test_failed_entries_are_rendered_again_on_resume(tmp_path):
+    args = ["sweep", "cloud", *TINY, *IMP, "--backend", "gl-tess", "--no-gt", "--grid",
+            "frames=1", "--results", tmp_path, "--name", "s"]
+    env = dict(os.environ, DROPBENCH_FAULT="gl-tess:exit")
+    p = subprocess.run([sys.executable, "-m", "harness.cli", *map(str, args)], env=env,
+                       capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    pt = tmp_path / "s" / "points" / "frames=1" / "point.json"
+    rec = json.loads(pt.read_text())
+    assert rec["entries"]["gl-tess"]["status"] == "failed"
+    kept = (tmp_path / "s" / "points" / "frames=1" / "gl-impostor" / "run.json").read_text()
+    assert run_cli(*args).returncode == 0
+    rec = json.loads(pt.read_text())
+    assert rec["entries"]["gl-tess"]["status"] == "ok"
+    assert (tmp_path / "s" / "points" / "frames=1" / "gl-impostor" / "run.json").read_text() \
+        == kept                                                  # the ok entry was kept
+    pt.write_text("{ damaged")                                   # a broken record is redone
+    p = run_cli(*args)
+    assert p.returncode == 0 and "unreadable" in p.stderr
+    assert json.loads(pt.read_text())["entries"]["gl-tess"]["status"] == "ok"
+
+
+def test_two_runs_in_the_same_second_get_two_folders(tmp_path):
+    a, b = folders.fresh(tmp_path, "s"), folders.fresh(tmp_path, "s")
+    assert a != b and a.is_dir() and b.is_dir()
+    procs = [subprocess.Popen([sys.executable, "-m", "harness.cli", "--json", "run", "cloud",
+                               *TINY, *IMP, "--no-gt", "--results", str(tmp_path / "r")],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for _ in range(2)]
+    outs = [json.loads(p.communicate()[0])["run"] for p in procs]
+    assert outs[0] != outs[1]
+    for o in outs:
+        assert _summary(Path(o))["point"]["entries"]["gl-impostor"]["status"] == "ok"
+
+
+def test_names_stay_inside_results(tmp_path):
+    f = tmp_path / "evil.toml"
+    p = run_cli("scene", "new", "cloud", "--particles", "30", "--out", f)
+    assert p.returncode == 0, p.stderr
+    f.write_text(f.read_text().replace('name = "cloud"', 'name = "../../escaped"'))
+    res = tmp_path / "deep" / "results"
+    p = run_cli("--json", "run", f, *IMP, "--no-gt", "--set", "frames=1", "--results", res)
+    assert p.returncode == 0, p.stderr
+    run = Path(json.loads(p.stdout)["run"]).resolve()
+    assert run.parent == res.resolve()
+    assert not list(tmp_path.glob("escaped*")) and not list((tmp_path / "deep").glob("esc*"))
+    assert folders.slug("../../x/y") == "_x_y" and folders.slug("/abs") == "_abs"
+
+
+def _mitsuba_render(out, spp=2):
+    p = run_cli("render", "hard-cases:ior-low", "--particles", "3", "--resolution", "32x18",
+                "--backend", "mitsuba", "--set", f"spp={spp}", "--set", "coverage_spp=1",
+                "--out", out)
+    assert p.returncode == 0, p.stderr
+    return json.loads((out / "run.json").read_text()), p.stderr
+
+
+@pytest.mark.parametrize("damage", ["truncate", "zero", "run.json", "manifest", "delete"])
+def test_a_damaged_gt_cache_entry_is_rendered_again(damage, tmp_path, need_mitsuba):
+    r, _ = _mitsuba_render(tmp_path / "a")
+    assert r["cache_hit"] is False
+    entry = gt_cache.root() / r["cache_key"]
+    r2, _ = _mitsuba_render(tmp_path / "b")
+    assert r2["cache_hit"] is True                               # intact: served
+    img = entry / "image.npy"
+    if damage == "truncate":
+        img.write_bytes(img.read_bytes()[:200])
+    elif damage == "zero":
+        a = np.load(img)
+        np.save(img, np.zeros_like(a))
+    elif damage == "run.json":
+        (entry / "run.json").write_text("{")
+    elif damage == "manifest":
+        (entry / "manifest.json").unlink()
+    else:
+        img.unlink()
+    r3, err = _mitsuba_render(tmp_path / "c")
+    assert r3["cache_hit"] is False and "damaged" in err and err.count("\n") == 1, err
+    assert np.array_equal(np.load(tmp_path / "c" / "image.npy"),
+                          np.load(tmp_path / "a" / "image.npy"))     # re-rendered, same seed
+    r4, _ = _mitsuba_render(tmp_path / "d")
+    assert r4["cache_hit"] is True                               # and stored again, intact
+
+
+def test_a_failed_cache_write_leaves_nothing(tmp_path, monkeypatch):
+    out = tmp_path / "job"
+    out.mkdir()
+    np.save(out / "image.npy", np.ones((4, 4, 3), np.float32))
+    (out / "run.json").write_text("{}")
+
+    def broken(src, dst, **kw):
+        Path(dst).mkdir(parents=True)
+        (Path(dst) / "half").write_text("x")
+        raise OSError(28, "No space left on device")
+    monkeypatch.setattr(gt_cache.shutil, "copytree", broken)
+    gt_cache.store("k1", out)
+    assert not list(gt_cache.root().glob(".*")) and gt_cache.lookup("k1") is None
+
+
+def _children(pid):
+    kids = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            kids.append(int(stat.parent.name))
+    return kids
+
+
+def _alive(pid):
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
+def test_a_stopped_run_leaves_no_worker(sig, tmp_path):
+    env = dict(os.environ, DROPBENCH_FAULT="gl-impostor:hang")
+    p = subprocess.Popen([sys.executable, "-m", "harness.cli", "run", "cloud", *TINY, *IMP,
+                          "--no-gt", "--results", str(tmp_path)], env=env,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    t0 = time.time()
+    while not _children(p.pid) and time.time() - t0 < 60:
+        time.sleep(0.1)
+    kids = _children(p.pid)
+    assert kids, "the worker never started"
+    time.sleep(0.5)
+    p.send_signal(sig)
+    p.wait(timeout=30)
+    t0 = time.time()
+    while any(_alive(k) for k in kids) and time.time() - t0 < 10:
+        time.sleep(0.1)
+    assert not any(_alive(k) for k in kids)
+
+
+def test_result_files_are_readable_and_run_folders_movable(tmp_path):
+    old = os.umask(0o022)
+    try:
+        p = run_cli("run", "cloud", *TINY, *IMP, "--no-gt", "--results", tmp_path,
+                    "--name", "r")
+    finally:
+        os.umask(old)
+    assert p.returncode == 0, p.stderr
+    for f in ("summary.json", "report.html", "scene.toml", "gl-impostor/image.npy",
+              "gl-impostor/run.json"):
+        assert (tmp_path / "r" / f).stat().st_mode & 0o777 == 0o644, f
+    moved = tmp_path / "elsewhere" / "moved"
+    moved.parent.mkdir()
+    (tmp_path / "r").rename(moved)
+    assert not json.dumps(_summary(moved)).count(str(tmp_path))   # no absolute paths kept
+    (moved / "report.html").unlink()
+    assert run_cli("report", moved).returncode == 0 and (moved / "report.html").exists()
+    p = run_cli("--json", "compare", moved, moved, cwd=tmp_path / "elsewhere")
+    assert p.returncode == 0, p.stderr
+    assert json.loads(p.stdout)["pairs"]["gl-impostor"]["metrics"]["ssim"] == 1.0
+
+
+def test_the_wrapper_keeps_the_callers_folder(tmp_path):
+    p = subprocess.run([str(ROOT / "dropbench"), "scene", "new", "cloud", "--particles", "20",
+                        "--out", "my.toml"], cwd=tmp_path, capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    assert (tmp_path / "my.toml").exists() and (tmp_path / "my.npz").exists()
+    assert not (ROOT / "my.toml").exists()
+
+
+def test_the_wheel_ships_every_shader_and_renders_installed(tmp_path):
+    p = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps",
+                        "--no-build-isolation", "-q", "-w", str(tmp_path / "w"), str(ROOT)],
+                       capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr[-2000:]
+    wheel = next((tmp_path / "w").glob("dropbench-*.whl"))
+    names = set(zipfile.ZipFile(wheel).namelist())
+    shaders = [f.name for f in (ROOT / "shaders").iterdir()
+               if f.is_file() and f.suffix != ".py"]
+    assert shaders and all(f"shaders/{s}" in names for s in shaders), \
+        sorted(set(f"shaders/{s}" for s in shaders) - names)
+    # installed without the source tree: import it from the wheel's files alone
+    site = tmp_path / "site"
+    p = subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target",
+                        str(site), str(wheel)], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr[-2000:]
+    env = dict(os.environ, PYTHONPATH=str(site))
+    run = tmp_path / "elsewhere"
+    run.mkdir()
+    p = subprocess.run([sys.executable, "-c", "import harness, shaders; print(harness.__file__,"
+                        " shaders.__file__)"], env=env, cwd=run, capture_output=True, text=True)
+    assert p.stdout.count(str(site)) == 2, p.stdout + p.stderr
+    p = subprocess.run([sys.executable, "-m", "harness.cli", "render", "cloud", "--particles",
+                        "30", "--resolution", "32x18", "--backend", "gl-tess", "--out", "o"],
+                       env=env, cwd=run, capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert np.load(run / "o" / "image.npy").shape == (18, 32, 3)
