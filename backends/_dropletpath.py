@@ -28,16 +28,41 @@ def mis_weight(a, b):                                        # power heuristic
     return dr.detach(dr.select(dr.isfinite(w), w, 0))
 
 
+ABLATIONS = ("none", "envonly", "isolated")
+
+
 class DropletPath(mi.SamplingIntegrator):
+    """ablation (what the GL model leaves out, removed from the physics to measure it):
+    'none' -- the full scene; 'envonly' -- once the camera ray has hit a droplet, the path goes
+    on in the scene without occluders (no local scene in reflection or refraction, no sun
+    shadow from the occluders); 'isolated' -- as envonly, and a ray leaving a droplet sees
+    only the environment, not other droplets (what composite=opaque models). The occluder-free
+    scene is set as `bounce_scene` after loading (mitsuba_gt does)."""
+
     def __init__(self, props):
         super().__init__(props)
         self.max_depth = props.get("max_depth", 32)
         self.rr_depth = props.get("rr_depth", 5)
         self.chi = mi.Color3f(props.get("chi_r", 0.0), props.get("chi_g", 0.0),
                               props.get("chi_b", 0.0))
+        self.ablation = props.get("ablation", "none")
+        self.bounce_scene = None
+
+    def sample(self, scene, sampler, ray, medium=None, active=True):
+        if self.ablation == "none":
+            return self.trace(scene, sampler, ray, active, False)
+        # the camera ray's first hit decides: a droplet (no emitter) -> the rest of the path
+        # in the occluder-free scene, where that droplet is still the first hit
+        first = scene.ray_intersect(ray, ray_flags=mi.RayFlags.Minimal, coherent=True,
+                                    active=active)
+        droplet = mi.Bool(active) & first.is_valid() & (first.shape.emitter() == None)  # noqa
+        L1, v1, _ = self.trace(scene, sampler, ray, mi.Bool(active) & ~droplet, False)
+        L2, v2, _ = self.trace(self.bounce_scene, sampler, ray, droplet,
+                               self.ablation == "isolated")
+        return dr.select(droplet, L2, L1), dr.select(droplet, v2, v1), []
 
     @dr.syntax
-    def sample(self, scene, sampler, ray, medium=None, active=True):
+    def trace(self, scene, sampler, ray, active, isolated):
         ctx = mi.BSDFContext()
         ray = mi.Ray3f(ray)
         depth = mi.UInt32(0)
@@ -51,8 +76,11 @@ class DropletPath(mi.SamplingIntegrator):
         prev_delta = mi.Bool(True)
         chi = self.chi
         while dr.hint(active, max_iterations=self.max_depth, label="dropletpath"):
+            # isolated: a ray that has left a droplet meets nothing but the environment (it
+            # cannot meet its own convex droplet again); inside, it meets its own surface
+            look = active & ~(isolated & (depth > 0) & ~inside) if isolated else active
             si = scene.ray_intersect(ray, ray_flags=mi.RayFlags.All,
-                                     coherent=(depth == 0))
+                                     coherent=(depth == 0), active=look)
             # a camera ray that starts inside a droplet (the near plane cuts it) meets the
             # droplet's surface from behind: its first segment was inside
             inside |= (depth == 0) & si.is_valid() & (dr.dot(si.n, ray.d) > 0)
@@ -67,10 +95,12 @@ class DropletPath(mi.SamplingIntegrator):
             mis = mis_weight(prev_pdf, scene.pdf_emitter_direction(prev_si, ds, ~prev_delta))
             L += beta * mis * ds.emitter.eval(si, active)
             active_next = (depth + 1 < self.max_depth) & si.is_valid()
-            # emitter sampling
+            # emitter sampling (isolated: a shadow ray leaving the droplet is never blocked,
+            # one into it is blocked by the droplet's far wall)
             active_em = active_next & mi.has_flag(bsdf.flags(), mi.BSDFFlags.Smooth)
-            ds, em_w = scene.sample_emitter_direction(si, sampler.next_2d(), True,
+            ds, em_w = scene.sample_emitter_direction(si, sampler.next_2d(), not isolated,
                                                       active_em)
+            em_w = dr.select(dr.dot(ds.d, si.n) > 0, em_w, 0) if isolated else em_w
             active_em &= ds.pdf != 0.0
             val, pdf = bsdf.eval_pdf(ctx, si, si.to_local(ds.d), active_em)
             mis_em = dr.select(ds.delta, 1, mis_weight(ds.pdf, pdf))
@@ -98,9 +128,7 @@ class DropletPath(mi.SamplingIntegrator):
         return []
 
     def to_string(self):
-        return f"DropletPath[max_depth={self.max_depth}]"
-
-
+        return f"DropletPath[max_depth={self.max_depth}, ablation={self.ablation}]"
 
 
 class DropletCoverage(mi.SamplingIntegrator):

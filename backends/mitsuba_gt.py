@@ -200,6 +200,10 @@ class MitsubaBackend(Backend):
         "integrator": Option("dropletpath", "dropletpath (Beer-Lambert applied exactly) or "
                              "volpath (an albedo-0 medium: the same expectation, with the "
                              "transmittance sampled)", str, choices=("dropletpath", "volpath")),
+        "ablation": Option("none", "remove what the GL model leaves out (dropletpath): "
+                           "'envonly' -- after the camera ray's droplet hit, no occluders; "
+                           "'isolated' -- and no other droplets", str,
+                           choices=("none", "envonly", "isolated")),
         "geometry": Option("mesh", "droplets as one icosphere mesh, or one 'exact' sphere each",
                            str, choices=("mesh", "exact")),
         "mesh_tol_px": Option(0.1, "icosphere silhouette error allowed, in pixels", float,
@@ -234,8 +238,15 @@ class MitsubaBackend(Backend):
         self.mi, self.dr = mi, dr
         self.scene, self.s = scene, settings
         self.counts = {"droplets": scene.count}
+        if settings["ablation"] != "none" and settings["integrator"] != "dropletpath":
+            from scenes import InputError
+            raise InputError("--set ablation", "needs integrator=dropletpath")
         t = time.perf_counter()
         self.mi_scene = mi.load_dict(self.scene_dict())
+        if settings["ablation"] != "none":
+            # the scene a path continues in after its camera ray met a droplet
+            self.mi_scene.integrator().bounce_scene = mi.load_dict(
+                self.scene_dict(occluders=False))
         self.load_ms = (time.perf_counter() - t) * 1e3
         self.frame_index = 0
 
@@ -286,7 +297,8 @@ class MitsubaBackend(Backend):
             return {"type": "volpath", "max_depth": self.s["max_depth"]}
         chi = self.scene.material.absorption
         return {"type": "dropletpath", "max_depth": self.s["max_depth"],
-                "chi_r": float(chi[0]), "chi_g": float(chi[1]), "chi_b": float(chi[2])}
+                "chi_r": float(chi[0]), "chi_g": float(chi[1]), "chi_b": float(chi[2]),
+                "ablation": self.s["ablation"]}
 
     def sensor_dict(self):
         mi, cam = self.mi, self.scene.camera
@@ -300,8 +312,9 @@ class MitsubaBackend(Backend):
                 "film": {"type": "hdrfilm", "width": w, "height": h, "rfilter": {"type": "box"},
                          "pixel_format": "rgb", "component_format": "float32"}}
 
-    def scene_dict(self, coverage=False):
-        """coverage=True: droplets as unit emitters over black, for pixel-coverage masks."""
+    def scene_dict(self, coverage=False, occluders=True):
+        """coverage=True: droplets as unit emitters over black, for pixel-coverage masks;
+        occluders=False: without them (the ablation GTs' bounce scene)."""
         mi, scene = self.mi, self.scene
         d = {"type": "scene", "sensor": self.sensor_dict(),
              "integrator": self.integrator_dict(coverage)}
@@ -310,7 +323,8 @@ class MitsubaBackend(Backend):
             env = sun_envmap(scene)
             if env.max() > 0:
                 d["environment"] = {"type": "envmap", "bitmap": mi.Bitmap(env)}
-        for i, occ in enumerate(scene.occluders):     # in the coverage scene: black, occluding
+        for i, occ in enumerate(scene.occluders if occluders else ()):
+            # in the coverage scene: black, occluding
             p, uv, f = occ.mesh()
             props = {"bsdf": mi.load_dict(black)}
             if not coverage:

@@ -77,9 +77,20 @@ def _settings(pairs) -> dict:
     return out
 
 
+def _strict(o):
+    """JSON has no NaN or Infinity (PSNR of identical images is inf): those become null."""
+    if isinstance(o, float) and not math.isfinite(o):
+        return None
+    if isinstance(o, dict):
+        return {k: _strict(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_strict(v) for v in o]
+    return o
+
+
 def _emit(a, obj, text):
     if a.json:
-        print(json.dumps(obj, indent=2, default=str))
+        print(json.dumps(_strict(obj), indent=2, default=str, allow_nan=False))
     elif not a.quiet:
         print(text)
 
@@ -233,30 +244,23 @@ def cmd_run(a):
         if not ok:
             print(f"warning: no ground truth ({why}); errors are not measured", file=sys.stderr)
             gt = None
-    config = runs.config_id(scene.id, runs.effective_settings(settings, avail), gt)
+    config = runs.config_id(scene.id, runs.effective_settings(settings, avail), gt,
+                            not a.no_ablation)
     run_dir = _run_folder(a, scene)
     old = runs.claim(run_dir, scene, config)
     if not a.quiet and not a.json:
         print(f"run {run_dir}: {scene.id}" + (" (resumed)" if old else ""), file=sys.stderr)
     with _cluster(a, wanted=bool(gt and gt.get("target"))) as client:
         point = runs.run_point(runs.scene_ref(run_dir, scene), settings, run_dir, gt,
-                               a.timeout, _progress(a), client, config=config, old=old)
+                               a.timeout, _progress(a), client, config=config, old=old,
+                               ablation=not a.no_ablation)
     point["dir"] = "."
     for n, why in unavailable.items():
         point["entries"][n] = {"status": "unavailable", "reason": why, "backend": n}
     summary = {**_machine_summary(scene), "point": point}
     output.write_json(run_dir / "summary.json", summary)
     path = report.write_run(run_dir, summary)
-    floor = (point.get("noise_floor") or {}).get("ssim_droplets")
-    lines = []
-    for n, e in point["entries"].items():
-        if e["status"] == "ok":
-            m = e.get("metrics") or {}
-            lines.append(f"{n:12s} {e['frame_ms']:9.1f} ms/frame  SSIM droplets "
-                         f"{_num(m.get('ssim_droplets'))} (GT floor {_num(floor)})  "
-                         f"{e['device']}")
-        else:
-            lines.append(f"{n:12s} {e['status']}: {e.get('reason', '')}")
+    lines = _entry_lines(point)
     st = point.get("gt_status")
     if st is not None:
         lines.append(f"GT {st['spp']} spp: " + ("converged" if st["converged"] else
@@ -267,8 +271,28 @@ def cmd_run(a):
     return 0 if any(e["status"] == "ok" for e in point["entries"].values()) else 1
 
 
-def _num(x):
-    return "n/a" if x is None else f"{x:.4f}"
+def _num(x, spec=".4f"):
+    return "n/a" if x is None else format(x, spec)
+
+
+def _entry_lines(point) -> list[str]:
+    """One line per backend: time, the headline droplet score and what it is between."""
+    null, floor = point.get("null") or {}, point.get("floor") or {}
+    lines = []
+    for n, e in point["entries"].items():
+        if e["status"] != "ok":
+            lines.append(f"{n:12s} {e['status']}: {e.get('reason', '')}")
+            continue
+        m = e.get("metrics") or {}
+        if "ssim_cov" in m:
+            err = (m.get("per_droplet") or {}).get("median")
+            acc = (f"droplet score {_num(m.get('score'), '.3f')} (SSIM cov "
+                   f"{_num(m.get('ssim_cov'))}; null {_num(null.get('ssim_cov'))}, floor "
+                   f"{_num(floor.get('ssim_cov'))}; per-droplet error {_num(err, '.3f')})")
+        else:
+            acc = "no ground truth"
+        lines.append(f"{n:12s} {e['frame_ms']:9.1f} ms/frame  {acc}  {e['device']}")
+    return lines
 
 
 def registry_available(name):
@@ -295,7 +319,7 @@ def cmd_sweep(a):
     base_scene = _scene(a)
     results = folders.writable(Path(a.results))
     name = folders.check_name(a.name) if a.name else \
-        runs.sweep_name(base_scene, grid, classes, base_sets, gt)
+        runs.sweep_name(base_scene, grid, classes, base_sets, gt, not a.no_ablation)
     sweep_dir = results / name
     # every point's scene and settings are built and checked before any is rendered
     scenes, todo = {}, []
@@ -309,7 +333,8 @@ def cmd_sweep(a):
         sets = {**base_sets, **{k: v for k, v in values.items() if k not in runs.SCENE_KEYS}}
         settings = runs.split_settings(sets, classes)
         scene = scenes[key]
-        config = runs.config_id(scene.id, runs.effective_settings(settings, classes), gt)
+        config = runs.config_id(scene.id, runs.effective_settings(settings, classes), gt,
+                                not a.no_ablation)
         todo.append((values, sweep_dir / "points" / runs.point_id(values), scene, settings,
                      config))
     plan = [(values, pdir, runs.scene_ref(pdir, scene), settings, config,
@@ -320,7 +345,7 @@ def cmd_sweep(a):
     with bar, _cluster(a) as client:
         points = runs.run_points(plan, sweep_dir, gt, a.timeout, client,
                                  lambda pid: (bar.set_postfix_str(pid), bar.update()),
-                                 resources)
+                                 resources, ablation=not a.no_ablation)
     summary = {**_machine_summary(base_scene), "grid": grid, "points": points}
     output.write_json(sweep_dir / "sweep.json", summary)
     path = report.write_sweep(sweep_dir, summary)
@@ -405,8 +430,8 @@ def cmd_gt(a):
         output.write_npy(out / "median_of_means.npy", r["median_of_means"].astype(np.float32))
         output.write_png(out / "median_of_means.png", tonemap(r["median_of_means"]))
     summary = {k: v for k, v in r.items() if k not in ("mean", "variance", "median_of_means",
-                                                       "mask")}
-    summary["scene"] = scene.id
+                                                       "coverage", "mask")}
+    summary.update(scene=scene.id, mom_bias=runs.mom_bias(r))
     output.write_json(out / "convergence.json", summary)
     state = "converged" if r["converged"] else "NOT converged (budget ran out)"
     fl = r["floor"] or {}
@@ -465,6 +490,27 @@ def cmd_compare(a):
     return 0
 
 
+def cmd_score(a):
+    """Any renderer's image against a run's (or sweep point's) ground truth."""
+    from . import evaluate, images, report
+    folder = Path(a.run)
+    name, doc = report.read_summary(folder, ("summary.json", "point.json"))
+    point = doc["point"] if name == "summary.json" else doc
+    pdir = folder / point.get("dir", ".") if name == "summary.json" else folder
+    img = images.read_linear(a.image, "IMAGE")
+    m = evaluate.score_image(pdir, point, img)
+    pd = m.get("per_droplet") or {}
+    text = (f"{a.image} against {folder}'s ground truth: droplet score "
+            f"{_num(m.get('score'), '.3f')} (SSIM cov {_num(m.get('ssim_cov'))}, covered "
+            f"{_num(m.get('ssim_covered'))}, FLIP cov {_num(m.get('flip_cov'))}, radiance "
+            f"ratio {_num(m.get('radiance_ratio'), '.3f')}, per-droplet error median "
+            f"{_num(pd.get('median'), '.3f')} p90 {_num(pd.get('p90'), '.3f')} over "
+            f"{pd.get('droplets', 0)} droplets); frame SSIM {_num(m.get('ssim'))}, PSNR "
+            f"{_num(m.get('psnr'), '.2f')} dB, FLIP {_num(m.get('flip'))}")
+    _emit(a, {"image": str(a.image), "run": str(folder), "metrics": m}, text)
+    return 0
+
+
 def cmd_report(a):
     from . import report
     path = report.rebuild(Path(a.run))
@@ -510,6 +556,8 @@ def _run_args(x):
     x.add_argument("--gt-set", action="append", metavar="KEY=VALUE",
                    help="other ground-truth (mitsuba) settings")
     x.add_argument("--no-gt", action="store_true", help="skip the ground truth")
+    x.add_argument("--no-ablation", action="store_true", help="skip the error split's "
+                   "references (two ablation GTs and gl-impostor at supersample 8)")
     _output_args(x)
     x.add_argument("--timeout", type=SECONDS, default=1800,
                    help="seconds per backend render before it counts as failed")
@@ -604,6 +652,12 @@ def build_parser():
     c.add_argument("a")
     c.add_argument("b")
     c.set_defaults(fn=cmd_compare)
+
+    sp = sub.add_parser("score", help="score any renderer's image against a run's ground "
+                        "truth with every droplet metric")
+    sp.add_argument("run", help="a run folder (summary.json) or a sweep point folder")
+    sp.add_argument("image", help="linear .npy or .exr (H x W x 3), or an sRGB .png")
+    sp.set_defaults(fn=cmd_score)
 
     rp = sub.add_parser("report", help="(re)build the HTML report of a run or sweep folder")
     rp.add_argument("run")

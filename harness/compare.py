@@ -10,16 +10,7 @@ import numpy as np
 
 from scenes import InputError
 from . import metrics
-
-
-def _image(path: Path) -> np.ndarray:
-    if path.suffix == ".npy":
-        return np.load(path).astype(np.float64)
-    if path.suffix == ".png":
-        from PIL import Image
-        s = np.asarray(Image.open(path).convert("RGB"), np.float64) / 255
-        return np.where(s <= 0.04045, s / 12.92, ((s + 0.055) / 1.055) ** 2.4)  # back to linear
-    raise InputError("compare", f"{path}: expected .npy, .png or a result folder")
+from .images import read_linear
 
 
 def _renders(path: Path) -> dict:
@@ -76,7 +67,7 @@ def compare_paths(a, b) -> dict:
         if not p.exists():
             raise InputError("compare", f"no such file or folder: {p}")
     if pa.is_file() and pb.is_file():
-        ia, ib = _image(pa), _image(pb)
+        ia, ib = read_linear(pa, "compare"), read_linear(pb, "compare")
         if ia.shape != ib.shape:
             raise InputError("compare", f"image shapes differ: {ia.shape} vs {ib.shape}")
         return {"images": [str(pa), str(pb)], "metrics": metrics.compare(ia, ib)}

@@ -163,7 +163,7 @@ def converge(scene_spec, gt: dict, out_root: Path, target=0.98, shard_spp=16, ma
     of `estimator` reaches `target`, or max_spp / time_budget_s runs out. A round is cut to
     what the time left allows at the rate measured so far, so the budget holds."""
     t0 = time.perf_counter()
-    dirs, mask, history = [], None, []
+    dirs, mask, cov, history = [], None, None, []
     n_next = first_round or 4         # shards in the first round
     reached = False
     while True:
@@ -178,8 +178,9 @@ def converge(scene_spec, gt: dict, out_root: Path, target=0.98, shard_spp=16, ma
                           coverage=have + i == 0) for i in range(want)]
         dirs += run_shards(jobs, client, timeout_s, resources=resources)
         if mask is None:
-            cov = Path(dirs[0]) / "coverage.npy"
-            mask = metrics.droplet_mask(np.load(cov)) if cov.exists() else None
+            f = Path(dirs[0]) / "coverage.npy"
+            cov = np.load(f) if f.exists() else None
+            mask = metrics.droplet_mask(cov) if cov is not None else None
         shards = load(dirs)
         fl = noise_floor(shards, mask, estimator)
         other = "mom" if estimator == "mean" else "mean"       # both, for comparing them
@@ -204,7 +205,7 @@ def converge(scene_spec, gt: dict, out_root: Path, target=0.98, shard_spp=16, ma
             "floor": history[-1] if history else None, "mean": m, "variance": v,
             "median_of_means": median_of_means(shards) if len(shards) >= 3 else None,
             "standard_error": standard_error(shards, mask) if len(shards) > 1 else None,
-            "mask": mask, "dirs": dirs}
+            "mask": mask, "coverage": cov, "dirs": dirs}
 
 
 def local_client(workers: int | None = None, scheduler: str | None = None):

@@ -3,6 +3,7 @@ image.npy, image.png, run.json in the output folder. Runs inside a worker proces
 (harness.worker) so a driver or LLVM abort is one failed entry, not a dead run."""
 from __future__ import annotations
 
+import dataclasses
 import resource
 import time
 from datetime import datetime, timezone
@@ -10,8 +11,10 @@ from datetime import datetime, timezone
 import numpy as np
 
 from backends.base import load_backend
+from scenes import Droplets
 from scenes.io import load_frozen
 from . import __version__, fingerprint, gt_cache, output
+from .images import write_exr
 from .metrics import tonemap
 
 
@@ -23,8 +26,12 @@ def summarize(values) -> dict:
 
 
 def _scene(job):
-    """The job's frozen scene (scenes.io.freeze), checked against the id its run recorded."""
-    return load_frozen(job["scene"], job.get("scene_id"))
+    """The job's frozen scene (scenes.io.freeze), checked against the id its run recorded;
+    job['droplets'] = 'none': the same scene without its droplets (the null image)."""
+    scene = load_frozen(job["scene"], job.get("scene_id"))
+    if job.get("droplets") == "none":
+        scene = dataclasses.replace(scene, droplets=Droplets(np.zeros((0, 3)), np.zeros(0)))
+    return scene
 
 
 def _cache_key(job, scene, backend, settings):
@@ -109,6 +116,7 @@ def _frames_and_write(job, scene, backend, settings, prepare_ms, ckey, out) -> d
         "finished": datetime.now(timezone.utc).isoformat(timespec="seconds"),
     }
     output.write_npy(f"{out}/image.npy", img)
+    write_exr(f"{out}/image.exr", img)
     output.write_png(f"{out}/image.png", tonemap(img))
     if coverage is not None:
         output.write_npy(f"{out}/coverage.npy", coverage.astype(np.float32))

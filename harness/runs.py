@@ -15,7 +15,7 @@ import numpy as np
 from backends.base import COMMON, registry
 from scenes import InputError, io as scene_io
 from scenes.model import MAX_DROPLETS, _int
-from . import folders, isolate, metrics, output
+from . import evaluate, folders, isolate, metrics, output
 
 GT = "mitsuba"
 GT_TARGET = 0.98     # droplet-region noise-floor SSIM a reference must reach to count as converged
@@ -56,11 +56,11 @@ def effective_settings(settings: dict, classes: dict) -> dict:
     return {n: classes[n]().settings(st) for n, st in settings.items() if n in classes}
 
 
-def config_id(scene_id: str, settings: dict, gt: dict | None) -> str:
+def config_id(scene_id: str, settings: dict, gt: dict | None, ablation: bool = True) -> str:
     """What a point's results depend on (beyond the code): the scene, each backend's
     effective settings, the ground-truth request. Two runs of one folder must agree on it."""
-    blob = json.dumps({"scene": scene_id, "settings": settings, "gt": gt}, sort_keys=True,
-                      default=str)
+    blob = json.dumps({"scene": scene_id, "settings": settings, "gt": gt,
+                       "ablation": bool(ablation and gt)}, sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
@@ -95,83 +95,68 @@ def claim(point_dir: Path, scene, config: str, field: str = "--name") -> dict | 
     return old
 
 
-def _load_image(point_dir: Path, e: dict, name="image.npy"):
-    p = Path(point_dir) / e["dir"] / name
-    return np.load(p) if p.exists() else None
-
-
-def evaluate(point_dir: Path, entries: dict, gt_entries: list, floor=None) -> dict:
-    """Metrics of every ok entry against the first GT entry on the shared droplet mask; the
-    noise floor is `floor` (a converged GT's, between its halves) or GT seed 1 vs seed 0."""
-    ok_gt = [g for g in gt_entries if g["status"] == "ok"]
-    if not ok_gt:
-        return {"noise_floor": None, "mask_pixels": None}
-    ref = _load_image(point_dir, ok_gt[0])
-    cov = _load_image(point_dir, ok_gt[0], "coverage.npy")
-    if cov is None:        # no GT mask: fall back to the first GL coverage
-        cov = next((c for e in entries.values() if e["status"] == "ok"
-                    and (c := _load_image(point_dir, e, "coverage.npy")) is not None), None)
-    mask = metrics.droplet_mask(cov) if cov is not None else None
-    if floor is None and len(ok_gt) > 1:
-        floor = metrics.compare(_load_image(point_dir, ok_gt[1]), ref, mask)
-    for e in entries.values():
-        if e["status"] == "ok":
-            img = _load_image(point_dir, e)
-            e["metrics"] = metrics.compare(img, ref, mask)
-            _, _, smap = metrics.ssim(img, ref, mask)
-            output.write_npy(Path(point_dir) / e["dir"] / "ssim_map.npy",
-                             smap.astype(np.float32))
-    if mask is not None:
-        output.write_npy(Path(point_dir) / "droplet_mask.npy", mask)
-    return {"noise_floor": floor, "mask_pixels": int(mask.sum()) if mask is not None else None,
-            "error_split": error_split(point_dir, entries, floor, mask)}
-
-
-def error_split(point_dir, entries: dict, floor, mask):
-    """1 - droplet SSIM of: gl-tess vs gl-impostor (the tessellation: same shading, exact
-    geometry), gl-impostor vs GT (the shading model), GT seed vs seed (the GT's noise)."""
-    tess, imp = entries.get("gl-tess"), entries.get("gl-impostor")
-    if not (tess and imp and tess["status"] == imp["status"] == "ok"):
-        return None
-    _, t_vs_i, _ = metrics.ssim(_load_image(point_dir, tess), _load_image(point_dir, imp), mask)
-    model = (imp.get("metrics") or {}).get("ssim_droplets")
-    noise = (floor or {}).get("ssim_droplets")
-    one_minus = lambda x: None if x is None else 1.0 - x    # noqa: E731
-    return {"tessellation": one_minus(t_vs_i), "model": one_minus(model),
-            "noise": one_minus(noise)}
-
-
 def scene_ref(point_dir: Path, scene) -> dict:
     """How a job names its scene: the frozen copy in the point folder and its id."""
     return {"scene": str((Path(point_dir) / scene_io.FROZEN).resolve()), "scene_id": scene.id}
 
 
+NULL_MAX_SPP = 256       # the scene without droplets: only texture edges and the sky are noisy
+ABLATION_MAX_SPP = 4096
+HI_SUPERSAMPLE = 8       # the error split's "correct coverage" GL render (gl-impostor)
+
+
+def reference_jobs(gt: dict, conv: dict | None, settings: dict, ablation: bool) -> dict:
+    """The extra renders a point is scored with: the null image (no droplets), and for the
+    error split the two ablation GTs and gl-impostor at high supersampling.
+    name -> (backend, settings, folder, extra job keys)."""
+    keys = ("target", "estimator", "shard_spp", "max_spp", "time_budget_s", "resources",
+            "seeds")
+    base = {k: v for k, v in gt.items() if k not in keys}
+    spp = conv["spp"] if conv is not None else gt.get("spp", 64)
+    jobs = {"null": (GT, {**base, "spp": min(spp, NULL_MAX_SPP), "seed": 0,
+                          "coverage_spp": 0}, "gt-null", {"droplets": "none"})}
+    if ablation:
+        for ab in ("envonly", "isolated"):
+            jobs[ab] = (GT, {**base, "spp": min(spp, ABLATION_MAX_SPP), "seed": 0,
+                             "coverage_spp": 0, "ablation": ab}, f"gt-{ab}", {})
+        if "gl-impostor" in settings:
+            jobs["hi"] = ("gl-impostor", {**settings["gl-impostor"],
+                                          "supersample": HI_SUPERSAMPLE, "warmup": 0,
+                                          "frames": 1},
+                          f"gl-impostor-ss{HI_SUPERSAMPLE}", {})
+    return jobs
+
+
 def run_point(ref: dict, settings: dict, point_dir: Path, gt: dict | None,
               timeout_s: float = 1800, progress=None, client=None, config=None,
-              old: dict | None = None) -> dict:
+              old: dict | None = None, ablation: bool = True) -> dict:
     """ref: the frozen scene (scene_ref); settings: backend -> settings dict;
     gt: None, {'spp': .., 'seeds': [0, 1], ...} (fixed spp, two seeds) or {'target': ..,
     'estimator': .., 'shard_spp': .., 'max_spp': .., 'time_budget_s': .., ...} (converging,
-    its shards on the dask `client` if one is given). `old`: this point's earlier record
-    (claim): its ok entries are kept, its failed ones rendered again."""
+    its shards on the dask `client` if one is given). With a GT the point also renders the
+    null image and (ablation) the error split's references. `old`: this point's earlier
+    record (claim): its ok entries are kept, its failed ones rendered again."""
     point_dir = Path(point_dir)
     if old is not None and all(e["status"] == "ok" for e in
-                               [*old["entries"].values(), *old.get("gt_entries", [])]):
+                               [*old["entries"].values(), *old.get("gt_entries", []),
+                                *old.get("references", {}).values()]):
         return old
 
-    def job(backend, st, sub):
-        j = {**ref, "backend": backend, "settings": st, "out": str(point_dir / sub)}
+    def job(backend, st, sub, **extra):
+        j = {**ref, "backend": backend, "settings": st, "out": str(point_dir / sub), **extra}
         r = isolate.run_isolated(j, timeout_s)
         r["dir"] = sub
         if progress:
-            progress(backend, r)
+            progress(f"{backend} ({sub})" if sub != backend else backend, r)
         return r
 
-    old_entries = (old or {}).get("entries", {})
-    old_gt = (old or {}).get("gt_entries", [])
+    def kept(e):
+        return e is not None and e.get("status") == "ok"
+
+    old = old or {}
     gt_entries, conv, floor = [], None, None
-    if old_gt and all(g["status"] == "ok" for g in old_gt):
-        gt_entries, conv = old_gt, old.get("gt_convergence")
+    if old.get("gt_entries") and all(kept(g) for g in old["gt_entries"]):
+        gt_entries, conv = old["gt_entries"], old.get("gt_convergence")
         floor = old.get("noise_floor") if conv is not None else None
     elif gt is not None and gt.get("target") is not None:
         gt_entries, conv, floor = converging_gt(ref, gt, point_dir, timeout_s, progress,
@@ -180,15 +165,35 @@ def run_point(ref: dict, settings: dict, point_dir: Path, gt: dict | None,
         base = {k: v for k, v in gt.items() if k != "seeds"}
         for seed in gt.get("seeds", (0, 1)):
             gt_entries.append(job(GT, {**base, "seed": seed}, f"gt-seed{seed}"))
-    entries = {name: old_entries[name] if old_entries.get(name, {}).get("status") == "ok"
+    entries = {name: old["entries"][name] if kept(old.get("entries", {}).get(name))
                else job(name, st, name) for name, st in settings.items() if name != GT}
+    refs = {}
+    if gt is not None and any(kept(g) for g in gt_entries):
+        for name, (backend, st, sub, extra) in reference_jobs(gt, conv, settings,
+                                                               ablation).items():
+            prev = old.get("references", {}).get(name)
+            refs[name] = prev if kept(prev) else job(backend, st, sub, **extra)
     point = {"scene": {"file": scene_io.FROZEN, "id": ref["scene_id"]}, "config": config,
              "settings": settings, "gt": gt, "gt_entries": gt_entries, "gt_convergence": conv,
-             "entries": entries}
-    point.update(evaluate(point_dir, entries, gt_entries, floor))
+             "entries": entries, "references": refs}
+    point.update(evaluate.evaluate(point_dir, entries, gt_entries, refs, conv, floor))
     point["gt_status"] = gt_status(gt, conv, point["noise_floor"]) if gt is not None else None
     output.write_json(point_dir / "point.json", point)
     return point
+
+
+MOM_MAX_BIAS = 0.02      # a median-of-means further than this from the mean is not a reference
+
+
+def mom_bias(r) -> float | None:
+    """Coverage-weighted droplet luminance of the median-of-means over the mean's, minus 1
+    (it discards glint energy: -2 % at tire spray 10^4, -15 % at 10^5)."""
+    if r.get("median_of_means") is None or r.get("coverage") is None:
+        return None
+    w = np.clip(r["coverage"], 0, 1)
+    mean = float((evaluate.dm.luminance(r["mean"]) * w).sum())
+    return float((evaluate.dm.luminance(r["median_of_means"]) * w).sum()) / mean - 1 \
+        if mean > 0 else None
 
 
 def converging_gt(ref, gt: dict, point_dir: Path, timeout_s, progress=None, client=None):
@@ -203,7 +208,14 @@ def converging_gt(ref, gt: dict, point_dir: Path, timeout_s, progress=None, clie
                           gt.get("time_budget_s", 3600.0), gt.get("estimator", "mean"),
                           client=client, timeout_s=timeout_s, resources=gt.get("resources"))
     d = Path(point_dir) / "gt"
-    est = r["mean"] if r["estimator"] == "mean" else r["median_of_means"]
+    bias = mom_bias(r)
+    used, note = r["estimator"], None
+    if used == "mom" and bias is not None and abs(bias) > MOM_MAX_BIAS:
+        used = "mean"
+        note = (f"median-of-means refused as the reference: its droplet radiance is "
+                f"{100 * bias:+.1f} % off the mean (more than {100 * MOM_MAX_BIAS:g} %); "
+                "the plain mean is used")
+    est = r["mean"] if used == "mean" else r["median_of_means"]
     output.write_npy(d / "image.npy", est.astype(np.float32))
     output.write_npy(d / "variance.npy", r["variance"].astype(np.float32))
     output.write_png(d / "image.png", metrics.tonemap(est))
@@ -218,6 +230,7 @@ def converging_gt(ref, gt: dict, point_dir: Path, timeout_s, progress=None, clie
         progress(GT, entry)
     conv = {k: r[k] for k in ("converged", "target", "estimator", "spp", "shards", "seconds",
                               "history", "standard_error")}
+    conv.update(mom_bias=bias, estimator_used=used, estimator_note=note)
     floor = {k: r["floor"][k] for k in ("ssim", "ssim_droplets")} if r["floor"] else None
     return [entry], conv, floor
 
@@ -236,7 +249,7 @@ def gt_status(gt: dict, conv: dict | None, floor: dict | None) -> dict:
 
 
 def run_points(plan, sweep_dir: Path, gt, timeout_s, client=None, done=None,
-               resources=None) -> list[dict]:
+               resources=None, ablation=True) -> list[dict]:
     """plan: (values, point_dir, scene ref, settings, config, old record) per point (see
     claim). Points run one after another here, or as tasks on a dask `client` (a lost
     worker's point is retried; a finished point is kept by its point.json either way).
@@ -244,7 +257,8 @@ def run_points(plan, sweep_dir: Path, gt, timeout_s, client=None, done=None,
     if client is None:
         points = []
         for values, pdir, ref, settings, cfg, old in plan:
-            points.append(run_point(ref, settings, pdir, gt, timeout_s, config=cfg, old=old))
+            points.append(run_point(ref, settings, pdir, gt, timeout_s, config=cfg, old=old,
+                                    ablation=ablation))
             if done:
                 done(point_id(values))
     else:
@@ -252,8 +266,8 @@ def run_points(plan, sweep_dir: Path, gt, timeout_s, client=None, done=None,
         from .converge import workers
         workers(client, resources)                   # a cluster that cannot run them: say so
         futs = {client.submit(run_point, ref, settings, str(Path(pdir).resolve()), gt,
-                              timeout_s, config=cfg, old=old, retries=2, pure=False,
-                              resources=resources): point_id(values)
+                              timeout_s, config=cfg, old=old, ablation=ablation, retries=2,
+                              pure=False, resources=resources): point_id(values)
                 for values, pdir, ref, settings, cfg, old in plan}
         for f in as_completed(futs):
             if done:
@@ -314,9 +328,9 @@ def sweep_points(grid: dict):
         yield dict(zip(keys, combo))
 
 
-def sweep_name(scene, grid: dict, backends, sets: dict, gt) -> str:
+def sweep_name(scene, grid: dict, backends, sets: dict, gt, ablation=True) -> str:
     """From the base scene's id (so --particles/--seed/--resolution count), the grid (key
     order does not), the backends, their settings and the GT request."""
     blob = json.dumps([scene.id, sorted(grid.items()), sorted(backends), sorted(sets.items()),
-                       gt], default=str)
+                       gt, bool(ablation and gt)], default=str)
     return f"sweep-{folders.slug(scene.name)}-{hashlib.sha1(blob.encode()).hexdigest()[:8]}"

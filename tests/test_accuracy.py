@@ -1,0 +1,196 @@
+"""The accuracy figures are measurements: an image without droplets scores ~0, a second render
+of the reference scores near 1 and far above the null, a one-pixel shift is seen per droplet,
+the floor estimator predicts what a GT scores against a much longer one, the ablation GTs equal
+the full one where nothing is removed, and the error split sums to the total."""
+import dataclasses as dc
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from harness import converge as cv, droplet_metrics as dm, floor as floormod, runs
+from scenes import Droplets, io
+from tests.conftest import frozen, run_cli
+
+pytestmark = [pytest.mark.usefixtures("need_gl"), pytest.mark.usefixtures("need_mitsuba")]
+SPP = "128"
+
+
+def _run(tmp_path, particles, res="320x180", name="r", *extra, scene="tire-spray"):
+    p = run_cli("run", scene, "--particles", particles, "--resolution", res,
+                "--backend", "gl-impostor", "--set", "frames=1", "--gt-spp", SPP,
+                "--results", tmp_path, "--name", name, *extra)
+    assert p.returncode == 0, p.stderr
+    return tmp_path / name
+
+
+def _score(run, img, tmp_path, name):
+    f = tmp_path / f"{name}.npy"
+    np.save(f, np.asarray(img, np.float32))
+    p = run_cli("--json", "score", run, f)
+    assert p.returncode == 0, p.stderr
+    return json.loads(p.stdout)["metrics"]
+
+
+def _render_gl_null(run, tmp_path):
+    """A null image from another renderer: the run's scene with its one droplet put behind
+    the camera, drawn by gl-impostor (a user's image, through the CLI)."""
+    s = io.load(run / "scene.toml")
+    cam = np.asarray(s.camera.position)
+    behind = cam + 5 * (cam - np.asarray(s.camera.target))
+    f, _ = io.save(dc.replace(s, droplets=Droplets(behind[None], [1e-3])), tmp_path / "n.toml")
+    out = tmp_path / "gl-null"
+    p = run_cli("render", f, "--backend", "gl-impostor", "--set", "frames=1", "--out", out)
+    assert p.returncode == 0, p.stderr
+    return np.load(out / "image.npy")
+
+
+def _render_seed(run, tmp_path, seed):
+    out = tmp_path / f"seed{seed}"
+    p = run_cli("render", run / "scene.toml", "--backend", "mitsuba", "--set", f"spp={SPP}",
+                "--set", f"seed={seed}", "--set", "coverage_spp=0", "--out", out)
+    assert p.returncode == 0, p.stderr
+    return np.load(out / "image.npy")
+
+
+@pytest.mark.parametrize("particles", ["1000", "10000",
+                                       pytest.param("100000", marks=pytest.mark.slow)])
+def test_null_fails_a_second_reference_passes_a_shift_is_seen(particles, tmp_path):
+    run = _run(tmp_path, particles, "320x180", "r", "--no-ablation")
+    point = json.loads((run / "point.json").read_text())
+    null_scores, floor = point["null"], point["floor"]
+    assert null_scores["per_droplet"]["median"] == pytest.approx(1.0)
+    gl_null = _score(run, _render_gl_null(run, tmp_path), tmp_path, "gl-null")
+    assert gl_null["score"] <= 0.05, gl_null                # drawing nothing scores ~0
+    seed = _render_seed(run, tmp_path, 7)
+    second = _score(run, seed, tmp_path, "second")
+    assert second["score"] > gl_null["score"] + 0.3
+    assert second["per_droplet"]["median"] < 0.6 * gl_null["per_droplet"]["median"]
+    shifted = _score(run, np.roll(seed, 1, axis=1), tmp_path, "shifted")
+    assert shifted["per_droplet"]["median"] > 1.8 * second["per_droplet"]["median"]
+    assert shifted["score"] < second["score"]
+
+
+def test_a_second_reference_scores_what_the_floor_predicts(tmp_path):
+    """Without sun glints (whose seed-to-seed spread is large at low spp: 0.919-0.939 raw at
+    32 spp here) a second GT of the same spp scores what the fit predicts for it: the
+    reference's defect g twice instead of once."""
+    s = io.scene_from_arg("tire-spray", 1000, 0, (320, 180))
+    f, _ = io.save(dc.replace(s, sun=dc.replace(s.sun, irradiance=(0.0, 0.0, 0.0))),
+                   tmp_path / "sunoff.toml")
+    run = _run(tmp_path, "1000", "320x180", "r", "--no-ablation", scene=str(f))
+    point = json.loads((run / "point.json").read_text())
+    # an independent GT of the same spp differs from the reference by u = 1/1 + 1/1
+    s_null, f = point["null"]["ssim_cov"], point["floor"]["fit"]["ssim_cov"]
+    expect = (1 - floormod.defect(f, 2) - s_null) / (point["floor"]["ssim_cov"] - s_null)
+    second = _score(run, _render_seed(run, tmp_path, 7), tmp_path, "second")
+    assert second["score"] == pytest.approx(expect, abs=0.1), (second["score"], expect)
+    assert second["score"] > 0.5
+
+
+def test_floor_predicts_the_score_against_a_much_longer_reference(tmp_path):
+    """A 64-spp GT (8 shards) of one large droplet: its predicted floor against the score it
+    gets against a 1024-spp reference of the same scene (the half-vs-half floor is far off)."""
+    ref = frozen(tmp_path / "scene", "hard-cases:close-corner", None, 0, (64, 36))
+    jobs = [cv.shard_job(ref, {"max_depth": 16}, 1000 + i, 8, tmp_path / "s",
+                         coverage=i == 0) for i in range(136)]
+    dirs = cv.run_shards(jobs)
+    shards = cv.load(dirs)
+    cov = np.load(Path(dirs[0]) / "coverage.npy")
+    test, long = shards[:8], shards[8:].mean(axis=0)
+    pred = floormod.predicted_floor(test, cov)
+    meas = dm.region_scores(test.mean(axis=0), long, cov)
+    half = dm.region_scores(test[0::2].mean(axis=0), test[1::2].mean(axis=0), cov)
+    # against the long reference the test GT also meets that one's (16x smaller) noise
+    vs_long = {m: floormod.defect(pred["fit"][m], 1 / 8 + 1 / 128)
+               for m in ("ssim_cov", "flip_cov")}
+    assert 1 - vs_long["ssim_cov"] == pytest.approx(meas["ssim_cov"], abs=0.01)
+    assert vs_long["flip_cov"] == pytest.approx(meas["flip_cov"], abs=0.01)
+    assert meas["ssim_cov"] - half["ssim_cov"] > 0.05          # the old floor was pessimistic
+
+
+@pytest.mark.slow
+def test_floor_predicts_tire_spray_without_the_sun(tmp_path):
+    s = io.scene_from_arg("tire-spray", 1000, 0, (160, 90))
+    s = dc.replace(s, sun=dc.replace(s.sun, irradiance=(0.0, 0.0, 0.0)))
+    ref = {"scene": str(io.freeze(s, tmp_path / "scene")), "scene_id": s.id}
+    dirs = cv.run_shards([cv.shard_job(ref, {"max_depth": 16}, 1000 + i, 16, tmp_path / "s",
+                                       coverage=i == 0) for i in range(72)])
+    shards = cv.load(dirs)
+    cov = np.load(Path(dirs[0]) / "coverage.npy")
+    pred = floormod.predicted_floor(shards[:8], cov)
+    meas = dm.region_scores(shards[:8].mean(axis=0), shards[8:].mean(axis=0), cov)
+    assert 1 - floormod.defect(pred["fit"]["ssim_cov"], 1 / 8 + 1 / 64) == pytest.approx(
+        meas["ssim_cov"], abs=0.01)
+
+
+def _shards(tmp_path, ref, ablation, sub, n=6, spp=16):
+    dirs = cv.run_shards([cv.shard_job(ref, {"max_depth": 16, "ablation": ablation},
+                                       2000 + i, spp, tmp_path / sub, coverage=i == 0)
+                          for i in range(n)])
+    return cv.mean_and_variance(cv.load(dirs))
+
+
+def test_ablation_gts_equal_the_full_one_where_nothing_is_removed(tmp_path):
+    # no occluders: envonly is the full GT; one droplet and no occluders: so is isolated
+    cloud = frozen(tmp_path / "cloud", "cloud", 40, 0, (48, 27))
+    (m, v), (me, ve) = (_shards(tmp_path, cloud, a, f"c-{a}") for a in ("none", "envonly"))
+    assert cv.z_test(m, v, me, ve, dof=5)["passed"]
+    s = io.scene_from_arg("hard-cases:close-corner", None, 0, (48, 27))
+    one = {"scene": str(io.freeze(dc.replace(s, occluders=()), tmp_path / "one")),
+           "scene_id": dc.replace(s, occluders=()).id}
+    (m, v), (mi_, vi) = (_shards(tmp_path, one, a, f"o-{a}") for a in ("none", "isolated"))
+    assert cv.z_test(m, v, mi_, vi, dof=5)["passed"]
+    # and they do remove something where there is something to remove: droplets in front
+    # of the red body refract it in the full GT, the sky in envonly (droplet-region mean,
+    # per shard, against 4 standard errors)
+    spray = frozen(tmp_path / "spray", "tire-spray", 2000, 0, (96, 54))
+    full, env = (cv.load(cv.run_shards([cv.shard_job(spray, {"max_depth": 16, "ablation": a},
+                                                     2000 + i, 16, tmp_path / f"s-{a}",
+                                                     coverage=i == 0) for i in range(6)]))
+                 for a in ("none", "envonly"))
+    region = np.load(tmp_path / "s-none" / "shard-2000" / "coverage.npy") > 0
+    d1, d2 = full[:, region].mean(axis=1), env[:, region].mean(axis=1)     # (shards, 3)
+    se = np.sqrt(d1.var(axis=0, ddof=1) / 6 + d2.var(axis=0, ddof=1) / 6)
+    assert np.any(np.abs(d1.mean(0) - d2.mean(0)) > 4 * se), (d1.mean(0), d2.mean(0), se)
+
+
+def test_the_error_split_sums_to_the_total_and_is_in_the_report(tmp_path):
+    p = run_cli("run", "tire-spray", "--particles", "500", "--resolution", "96x54",
+                "--set", "frames=1", "--gt-spp", "8", "--results", tmp_path, "--name", "s")
+    assert p.returncode == 0, p.stderr
+    point = json.loads((tmp_path / "s" / "point.json").read_text())
+    split = point["error_split"]
+    assert set(split["entries"]) == {"gl-tess", "gl-impostor"}
+    for name, parts in split["entries"].items():
+        total = sum(parts[k] for k in ("tessellation", "coverage", "local_scene",
+                                       "droplet_droplet", "model_and_glints", "gt_noise"))
+        assert total == pytest.approx(parts["total"], abs=1e-9), name
+        assert parts["total"] == pytest.approx(
+            1 - point["entries"][name]["metrics"]["ssim_cov"], abs=1e-9)
+    html = (tmp_path / "s" / "report.html").read_text()
+    assert "Error split" in html and 'alt="error split"' in html and "droplet score" in html
+    assert "droplet score" in p.stdout
+
+
+def test_mom_far_from_the_mean_is_refused_as_the_reference():
+    rng = np.random.default_rng(1)
+    mean = np.full((4, 4, 3), 1.0)
+    r = {"mean": mean, "median_of_means": mean * 0.9, "coverage": rng.random((4, 4))}
+    assert runs.mom_bias(r) == pytest.approx(-0.1)
+    assert abs(runs.mom_bias({**r, "median_of_means": mean * 0.99})) < runs.MOM_MAX_BIAS
+
+
+def test_score_rejects_bad_images(tmp_path):
+    run = _run(tmp_path, "300", "64x36", "r", "--no-ablation")
+    np.save(tmp_path / "small.npy", np.zeros((10, 10, 3)))
+    np.save(tmp_path / "nan.npy", np.full((36, 64, 3), np.nan))
+    for img in ("small.npy", "nan.npy", "missing.npy"):
+        p = run_cli("score", run, tmp_path / img)
+        assert p.returncode == 2 and p.stderr.count("\n") == 1, p.stderr
+    p = run_cli("--json", "score", run, run / "gl-impostor" / "image.exr")
+    assert p.returncode == 0, p.stderr
+    ours = json.loads((run / "point.json").read_text())["entries"]["gl-impostor"]["metrics"]
+    theirs = json.loads(p.stdout)["metrics"]
+    assert theirs["ssim_cov"] == pytest.approx(ours["ssim_cov"])   # the run's own figure
