@@ -14,8 +14,8 @@ import numpy as np
 
 from backends.base import COMMON, registry
 from scenes import InputError, io as scene_io
-from scenes.model import MAX_DROPLETS, _int
-from . import evaluate, folders, isolate, metrics, output
+from scenes.model import MAX_DROPLETS, check_int
+from . import droplet_metrics, evaluate, folders, isolate, metrics, output
 
 GT = "mitsuba"
 GT_TARGET = 0.98     # droplet-region noise-floor SSIM a reference must reach to count as converged
@@ -100,7 +100,7 @@ def scene_ref(point_dir: Path, scene) -> dict:
     return {"scene": str((Path(point_dir) / scene_io.FROZEN).resolve()), "scene_id": scene.id}
 
 
-NULL_MAX_SPP = 256       # the scene without droplets: only texture edges and the sky are noisy
+NULL_MAX_SPP = 64        # the scene without droplets: only texture edges are noisy (a GT costs as much per spp)
 ABLATION_MAX_SPP = 4096
 HI_SUPERSAMPLE = 8       # the error split's "correct coverage" GL render (gl-impostor)
 
@@ -191,8 +191,8 @@ def mom_bias(r) -> float | None:
     if r.get("median_of_means") is None or r.get("coverage") is None:
         return None
     w = np.clip(r["coverage"], 0, 1)
-    mean = float((evaluate.dm.luminance(r["mean"]) * w).sum())
-    return float((evaluate.dm.luminance(r["median_of_means"]) * w).sum()) / mean - 1 \
+    mean = float((droplet_metrics.luminance(r["mean"]) * w).sum())
+    return float((droplet_metrics.luminance(r["median_of_means"]) * w).sum()) / mean - 1 \
         if mean > 0 else None
 
 
@@ -292,9 +292,9 @@ def _value(key, text):
     except (ValueError, OverflowError):
         v = text
     if key == "particles":
-        return _int(f"--grid {key}", v, 1, MAX_DROPLETS)
+        return check_int(f"--grid {key}", v, 1, MAX_DROPLETS)
     if key == "seed":
-        return _int(f"--grid {key}", v, 0, 2**63 - 1)
+        return check_int(f"--grid {key}", v, 0, 2**63 - 1)
     return v
 
 

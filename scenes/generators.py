@@ -7,7 +7,7 @@ import numpy as np
 
 from .errors import InputError
 from .model import (MAX_DROPLETS, Box, Camera, Checker, Cylinder, Droplets, Material, Plane,
-                    Scene, Sun, _int, _num, _short, check_resolution, unit)
+                    Scene, Sun, check_int, _num, _short, check_resolution, unit)
 from . import vof as vofmod
 
 DEFAULT_RESOLUTION = (640, 360)
@@ -252,7 +252,7 @@ def _available_bytes() -> int | None:
 
 def check_count(name, count, field="--particles") -> int:
     """A droplet count this machine can generate, or InputError with the figure."""
-    n = _int(field, count, 1, MAX_DROPLETS)
+    n = check_int(field, count, 1, MAX_DROPLETS)
     need = n * BYTES_PER_DROPLET[name]
     avail = _available_bytes()
     if avail is not None and need > 0.8 * avail:
@@ -271,7 +271,7 @@ def generate(name, count=None, seed=0, resolution=None, params=None, field=None)
         raise InputError(f_name, f"unknown preset {_short(name)}; choose one of "
                          f"{', '.join(GENERATORS)} (or a .toml scene file)")
     count = check_count(name, DEFAULT_COUNTS[name] if count is None else count, f_count)
-    seed = _int(f_seed, seed, 0, 2**63 - 1)
+    seed = check_int(f_seed, seed, 0, 2**63 - 1)
     res = check_resolution("--resolution" if field is None else "camera.resolution",
                            tuple(resolution)) if resolution else DEFAULT_RESOLUTION
     if not isinstance(params or {}, dict):

@@ -45,7 +45,7 @@ def _short(v) -> str:
     return r if len(r) <= 60 else r[:57] + "..."
 
 
-def _int(name, v, lo, hi) -> int:
+def check_int(name, v, lo, hi) -> int:
     """An integer given as one (TOML and the CLI give ints; 9.7 or true is a mistake)."""
     if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)):
         raise InputError(name, f"expected an integer, got {_short(v)}")
@@ -248,7 +248,7 @@ class Checker:
         if isinstance(self.cells, (str, bytes, dict)) or not hasattr(self.cells, "__len__") \
                 or len(self.cells) != 2:
             raise InputError("texture.cells", f"expected [u, v] integers, got {_short(self.cells)}")
-        s(self, "cells", tuple(_int(f"texture.cells[{i}]", c, 1, 4096)
+        s(self, "cells", tuple(check_int(f"texture.cells[{i}]", c, 1, 4096)
                                for i, c in enumerate(self.cells)))
 
     def bake(self, size: int = 256) -> np.ndarray:
@@ -325,7 +325,7 @@ class Cylinder:
         s(self, "radius", _num("cylinder.radius", self.radius, 0, MAX_COORD, lo_open=True))
         s(self, "length", _num("cylinder.length", self.length, 0, MAX_COORD, lo_open=True))
         s(self, "texture", _texture("cylinder.texture", self.texture))
-        s(self, "segments", _int("cylinder.segments", self.segments, 8, 4096))
+        s(self, "segments", check_int("cylinder.segments", self.segments, 8, 4096))
 
     def mesh(self):
         return shapes.cylinder_mesh(self.center, unit(self.axis), self.radius, self.length,

@@ -59,7 +59,7 @@ def _render_seed(run, tmp_path, seed):
 def test_null_fails_a_second_reference_passes_a_shift_is_seen(particles, tmp_path):
     run = _run(tmp_path, particles, "320x180", "r", "--no-ablation")
     point = json.loads((run / "point.json").read_text())
-    null_scores, floor = point["null"], point["floor"]
+    null_scores = point["null"]
     assert null_scores["per_droplet"]["median"] == pytest.approx(1.0)
     gl_null = _score(run, _render_gl_null(run, tmp_path), tmp_path, "gl-null")
     assert gl_null["score"] <= 0.05, gl_null                # drawing nothing scores ~0
