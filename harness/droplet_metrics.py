@@ -55,12 +55,15 @@ def flip_map(test_lin, ref_lin):
     return err[..., 0] if err.ndim == 3 else err
 
 
-def region_scores(test_lin, ref_lin, coverage, with_flip=True) -> dict:
-    """The coverage-weighted figures of one image against the reference."""
+def region_scores(test_lin, ref_lin, coverage, with_flip=True, smap=None, fmap=None) -> dict:
+    """The coverage-weighted figures of one image against the reference (smap / fmap: its
+    SSIM and FLIP maps, where the caller has them already)."""
     cov = np.clip(np.asarray(coverage, np.float64), 0, 1)
-    _, _, smap = metrics.ssim(test_lin, ref_lin)
+    if smap is None:
+        _, _, smap = metrics.ssim(test_lin, ref_lin)
     covered = cov >= 0.5
-    fmap = flip_map(test_lin, ref_lin) if with_flip else None
+    if fmap is None and with_flip:
+        fmap = flip_map(test_lin, ref_lin)
     ref_y = _wmean(luminance(ref_lin), cov)
     return {"ssim_cov": _wmean(smap, cov),
             "ssim_covered": float(smap[covered].mean()) if covered.any() else None,

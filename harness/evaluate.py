@@ -37,18 +37,22 @@ def reference_noise(point_dir, gt_entries, conv):
 
 
 def score(img, ref, cov, mask, null, ids, radius, ref_var, floor=None, null_scores=None):
-    """Every metric of img against ref; normalised where null and floor scores are given."""
-    out = metrics.compare(img, ref, mask)
+    """(every metric of img against ref, its SSIM map); the droplet scores are normalised
+    where null and floor scores are given."""
+    full, region, smap = metrics.ssim(img, ref, mask)
+    fmap = dm.flip_map(img, ref)
+    out = {"ssim": full, "ssim_droplets": region, "psnr": metrics.psnr(img, ref),
+           "flip": float(fmap.mean()) if fmap is not None else None}
     if cov is None:
-        return out
-    out.update(dm.region_scores(img, ref, cov))
+        return out, smap
+    out.update(dm.region_scores(img, ref, cov, smap=smap, fmap=fmap))
     if null is not None:
         out["per_droplet"] = dm.per_droplet(img, ref, null, ids, radius, ref_var)
     if floor is not None and null_scores is not None:
         out["normalised"] = {m: dm.normalise(out.get(m), null_scores.get(m), floor.get(m),
                                              m in dm.LOWER_IS_BETTER) for m in dm.SCORES}
         out["score"] = out["normalised"][HEADLINE]
-    return out
+    return out, smap
 
 
 def reference(point_dir: Path, entries: dict, gt_entries: list, refs: dict, conv=None):
@@ -72,7 +76,7 @@ def reference(point_dir: Path, entries: dict, gt_entries: list, refs: dict, conv
             "n_ref": n_ref, "gt_entries": ok_gt, "refs": ok}
 
 
-def score_against(img, r: dict, floor=None, null_scores=None) -> dict:
+def score_against(img, r: dict, floor=None, null_scores=None) -> tuple[dict, np.ndarray]:
     return score(img, r["ref"], r["cov"], r["mask"], r["null"], r["ids"], r["radius"],
                  r["ref_var"], floor, null_scores)
 
@@ -90,12 +94,10 @@ def evaluate(point_dir: Path, entries: dict, gt_entries: list, refs: dict, conv=
         halves = metrics.compare(image(point_dir, r["gt_entries"][1]), r["ref"], r["mask"])
     floor = (floormod.predicted_floor(r["shards"], r["cov"], r["kind"], r["n_ref"])
              if r["shards"] is not None and r["cov"] is not None else None)
-    null_scores = score_against(r["null"], r) if r["null"] is not None else None
+    null_scores = score_against(r["null"], r)[0] if r["null"] is not None else None
     for e in entries.values():
         if e["status"] == "ok":
-            img = image(point_dir, e)
-            e["metrics"] = score_against(img, r, floor, null_scores)
-            _, _, smap = metrics.ssim(img, r["ref"], r["mask"])
+            e["metrics"], smap = score_against(image(point_dir, e), r, floor, null_scores)
             output.write_npy(point_dir / e["dir"] / "ssim_map.npy", smap.astype(np.float32))
     if r["mask"] is not None:
         output.write_npy(point_dir / "droplet_mask.npy", r["mask"])
@@ -117,7 +119,7 @@ def score_image(point_dir: Path, point: dict, img) -> dict:
         from scenes import InputError
         raise InputError("IMAGE", f"expected {r['ref'].shape[1]}x{r['ref'].shape[0]} RGB "
                          f"like the run's ground truth, got shape {img.shape}")
-    return score_against(img, r, point.get("floor"), point.get("null"))
+    return score_against(img, r, point.get("floor"), point.get("null"))[0]
 
 
 def error_split(point_dir, entries, refs, ref, cov, floor) -> dict | None:

@@ -284,7 +284,7 @@ def _split_plot(bars) -> str:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(figsize=(8, 0.5 + 0.45 * len(bars)), dpi=100)
+    fig, ax = plt.subplots(figsize=(10, 1.6 + 0.45 * len(bars)), dpi=100)
     y = np.arange(len(bars))
     pos, neg = np.zeros(len(bars)), np.zeros(len(bars))
     for k in SPLIT_PARTS:
@@ -298,8 +298,7 @@ def _split_plot(bars) -> str:
     ax.set_yticks(y, [b[0] for b in bars], fontsize=8)
     ax.axvline(0, color="gray", lw=0.8)
     ax.set_xlabel("1 - SSIM cov (parts; a negative part is a cause that helped)")
-    ax.legend(fontsize=7, ncol=3, loc="upper center", bbox_to_anchor=(0.5, -0.35 if len(bars)
-                                                                          < 3 else -0.15))
+    ax.legend(fontsize=8, loc="center left", bbox_to_anchor=(1.01, 0.5))
     fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, format="png", bbox_inches="tight")

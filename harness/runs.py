@@ -232,6 +232,11 @@ def converging_gt(ref, gt: dict, point_dir: Path, timeout_s, progress=None, clie
                               "history", "standard_error")}
     conv.update(mom_bias=bias, estimator_used=used, estimator_note=note)
     floor = {k: r["floor"][k] for k in ("ssim", "ssim_droplets")} if r["floor"] else None
+    if used != r["estimator"] and r["floor"]:
+        # the reference is the mean now: its floor (tracked each round) decides convergence
+        f = r["floor"].get("ssim_droplets_mean")
+        floor = {"ssim": None, "ssim_droplets": f}
+        conv["converged"] = f is not None and f >= r["target"]
     return [entry], conv, floor
 
 
