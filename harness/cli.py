@@ -438,8 +438,11 @@ def cmd_gt(a):
     floor = (f"droplet-region noise floor {_num(fl['ssim_droplets'])}"
              if fl.get("ssim_droplets") is not None else
              f"no droplet covers a pixel: frame noise floor {_num(fl.get('ssim'))}")
+    bias = summary["mom_bias"]
+    bias = "" if bias is None else (f"; median-of-means droplet radiance {100 * bias:+.1f} % "
+                                    "against the mean")
     _emit(a, summary, f"{state}: {r['spp']} spp in {r['seconds']:.1f} s, {floor} (target "
-          f"{a.target}, estimator {a.estimator}) -> {out}")
+          f"{a.target}, estimator {a.estimator}{bias}) -> {out}")
     return 0 if r["converged"] else 1
 
 
