@@ -100,18 +100,19 @@ def scene_ref(point_dir: Path, scene) -> dict:
     return {"scene": str((Path(point_dir) / scene_io.FROZEN).resolve()), "scene_id": scene.id}
 
 
-NULL_MAX_SPP = 64        # the scene without droplets: only texture edges are noisy (a GT costs as much per spp)
+NULL_MAX_SPP = 64        # no droplets: only texture edges are noisy (but a spp costs as much)
 ABLATION_MAX_SPP = 4096
 HI_SUPERSAMPLE = 8       # the error split's "correct coverage" GL render (gl-impostor)
+# the keys of a converging GT request that are not Mitsuba settings
+CONVERGE_KEYS = ("target", "estimator", "shard_spp", "max_spp", "time_budget_s", "resources")
 
 
 def reference_jobs(gt: dict, conv: dict | None, settings: dict, ablation: bool) -> dict:
     """The extra renders a point is scored with: the null image (no droplets), and for the
     error split the two ablation GTs and gl-impostor at high supersampling.
-    name -> (backend, settings, folder, extra job keys)."""
-    keys = ("target", "estimator", "shard_spp", "max_spp", "time_budget_s", "resources",
-            "seeds")
-    base = {k: v for k, v in gt.items() if k not in keys}
+    name -> (backend, settings, folder, extra job keys). They use seed 0 like the reference
+    (common random numbers: where a scene part is the same, so is its noise)."""
+    base = {k: v for k, v in gt.items() if k not in (*CONVERGE_KEYS, "seeds")}
     spp = conv["spp"] if conv is not None else gt.get("spp", 64)
     jobs = {"null": (GT, {**base, "spp": min(spp, NULL_MAX_SPP), "seed": 0,
                           "coverage_spp": 0}, "gt-null", {"droplets": "none"})}
@@ -201,8 +202,7 @@ def converging_gt(ref, gt: dict, point_dir: Path, timeout_s, progress=None, clie
     estimate (mean or median-of-means) is written as an ordinary GT entry, 'gt'. Returns
     ([entry], the convergence record, the floor between the shards' halves)."""
     from . import converge
-    keys = ("target", "estimator", "shard_spp", "max_spp", "time_budget_s", "resources")
-    mi = {k: v for k, v in gt.items() if k not in keys}
+    mi = {k: v for k, v in gt.items() if k not in CONVERGE_KEYS}
     r = converge.converge(ref, mi, Path(point_dir) / "gt-shards", gt["target"],
                           gt.get("shard_spp", 16), gt.get("max_spp", 4096),
                           gt.get("time_budget_s", 3600.0), gt.get("estimator", "mean"),
