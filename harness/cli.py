@@ -275,6 +275,9 @@ def _num(x, spec=".4f"):
     return "n/a" if x is None else format(x, spec)
 
 
+LOW_HEADROOM = 0.05     # floor - null below this: the normalised score is mostly noise
+
+
 def _entry_lines(point) -> list[str]:
     """One line per backend: time, the headline droplet score and what it is between."""
     null, floor = point.get("null") or {}, point.get("floor") or {}
@@ -289,6 +292,9 @@ def _entry_lines(point) -> list[str]:
             acc = (f"droplet score {_num(m.get('score'), '.3f')} (SSIM cov "
                    f"{_num(m.get('ssim_cov'))}; null {_num(null.get('ssim_cov'))}, floor "
                    f"{_num(floor.get('ssim_cov'))}; per-droplet error {_num(err, '.3f')})")
+            room = (floor.get("ssim_cov") or 0) - (null.get("ssim_cov") or 0)
+            if null and floor and room < LOW_HEADROOM:
+                acc += f" [low headroom {room:.3f}: the reference barely tells droplets from none]"
         else:
             acc = "no ground truth"
         lines.append(f"{n:12s} {e['frame_ms']:9.1f} ms/frame  {acc}  {e['device']}")

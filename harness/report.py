@@ -148,13 +148,18 @@ def _baselines(points) -> str:
         cells = "".join(f"<td>{_f(nl.get(m))}</td><td>{_f(fl.get(m))}</td>"
                         for m in ("ssim_cov", "ssim_covered", "flip_cov"))
         pdn = (nl.get("per_droplet") or {}).get("median")
+        room = (None if fl.get("ssim_cov") is None or nl.get("ssim_cov") is None
+                else fl["ssim_cov"] - nl["ssim_cov"])
+        low = ' class="bad" title="the reference barely tells droplets from none: the score ' \
+              'is mostly noise"' if room is not None and room < 0.05 else ""
         out.append(f"<tr><td class=l>{E(point_title(p))}</td>{cells}<td>{_f(pdn, '.3f')}</td>"
-                   "</tr>")
+                   f"<td{low}>{_f(room, '.3f')}</td></tr>")
     if not out:
         return ""
     return ("<table><tr><th class=l>point</th><th>SSIM cov: null</th><th>floor</th>"
             "<th>SSIM covered: null</th><th>floor</th><th>FLIP cov: null</th><th>floor</th>"
-            "<th>per-droplet error of the null</th></tr>" + "".join(out) + "</table>")
+            "<th>per-droplet error of the null</th><th>headroom (floor &minus; null)</th>"
+            "</tr>" + "".join(out) + "</table>")
 
 
 def _per_droplet_bins(rows) -> str:

@@ -41,11 +41,13 @@ def test_shards_equal_one_render_in_distribution(tmp_path):
 
 
 def test_convergence_stops_at_the_target(tmp_path):
-    r = cv.converge(grazing(tmp_path), GT, tmp_path, target=0.9, shard_spp=4, max_spp=1024, first_round=2)
+    r = cv.converge(grazing(tmp_path), GT, tmp_path, target=0.9, shard_spp=4, max_spp=1024,
+                    first_round=2)
     assert r["converged"] and r["floor"]["ssim_droplets"] >= 0.9
     if len(r["history"]) > 1:                                    # not far past it: the round
         assert r["history"][-2]["ssim_droplets"] < 0.9           # before was still below
-    r2 = cv.converge(grazing(tmp_path), GT, tmp_path / "b", target=0.99999, shard_spp=4, max_spp=16, first_round=2)
+    r2 = cv.converge(grazing(tmp_path), GT, tmp_path / "b", target=0.99999, shard_spp=4,
+                     max_spp=16, first_round=2)
     assert not r2["converged"] and r2["spp"] == 16               # budget ran out: said so
 
 
@@ -67,11 +69,13 @@ def test_local_cluster_matches_local_and_survives_a_killed_worker(tmp_path, monk
     monkeypatch.setenv("DROPBENCH_GT_CACHE", str(tmp_path / "cache2"))   # no cache sharing
     client = cv.local_client(workers=2)
     try:
-        jobs = [cv.shard_job(grazing(tmp_path), GT, s, 4, tmp_path / "dask") for s in range(500, 504)]
+        jobs = [cv.shard_job(grazing(tmp_path), GT, s, 4, tmp_path / "dask")
+                for s in range(500, 504)]
         futs = cv.run_shards(jobs, client)
         assert np.array_equal(cv.load(futs), local)             # same seeds, same means
         # a worker killed mid-run: its shard is retried elsewhere, nothing is lost
-        jobs = [cv.shard_job(grazing(tmp_path), GT, s, 8, tmp_path / "kill") for s in range(600, 606)]
+        jobs = [cv.shard_job(grazing(tmp_path), GT, s, 8, tmp_path / "kill")
+                for s in range(600, 606)]
         from distributed import as_completed
         fs = [client.submit(cv._run, j, 600, retries=3, pure=False) for j in jobs]
         time.sleep(1.5)
