@@ -1,6 +1,5 @@
 """The scene a user writes is the scene rendered: every field of a scene file, edited, changes
 the render through `render`, `run`, `sweep` and `gt`; runs record and render one frozen copy."""
-import copy
 import json
 import tomllib
 
@@ -101,7 +100,6 @@ def base_file(tmp_path_factory):
 def _edited(base_toml, folder, edit):
     doc = tomllib.loads(base_toml.read_text())
     doc["droplets"]["file"] = str(base_toml.with_suffix(".npz"))
-    doc = copy.deepcopy(doc)
     if edit is _other_droplets:
         edit(doc, folder)
     else:
