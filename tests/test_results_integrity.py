@@ -175,17 +175,34 @@ def _alive(pid):
         return False
 
 
+def _workers(pid):
+    """The harness.worker processes started by pid."""
+    out = []
+    for k in _children(pid):
+        try:
+            if b"harness.worker" in Path(f"/proc/{k}/cmdline").read_bytes():
+                out.append(k)
+        except OSError:
+            pass
+    return out
+
+
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
 def test_a_stopped_run_leaves_no_worker(sig, tmp_path):
     env = dict(os.environ, DROPBENCH_FAULT="gl-impostor:hang")
-    p = subprocess.Popen([sys.executable, "-m", "harness.cli", "run", "cloud", *TINY, *IMP,
-                          "--no-gt", "--results", str(tmp_path)], env=env,
-                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    log = tmp_path / "stderr.txt"
+    with open(log, "w") as err:
+        p = subprocess.Popen([sys.executable, "-m", "harness.cli", "run", "cloud", *TINY, *IMP,
+                              "--no-gt", "--results", str(tmp_path / "results")], env=env,
+                             stdout=subprocess.DEVNULL, stderr=err)
     t0 = time.time()
-    while not _children(p.pid) and time.time() - t0 < 60:
+    while not _workers(p.pid) and p.poll() is None and time.time() - t0 < 180:
         time.sleep(0.1)
-    kids = _children(p.pid)
-    assert kids, "the worker never started"
+    kids = _workers(p.pid)
+    if not kids:
+        p.kill()
+        p.wait()
+        pytest.fail(f"the worker never started (run exit {p.returncode}): {log.read_text()}")
     time.sleep(0.5)
     p.send_signal(sig)
     p.wait(timeout=30)
