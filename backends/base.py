@@ -1,8 +1,11 @@
-"""The backend contract: a name plus available(), prepare(scene, settings), render() -> Frame,
-close(). Settings are a typed, validated mapping declared per backend with `Option`s.
-Backends register through the `dropbench.backends` entry-point group."""
+"""The backend contract: every hook the harness calls is declared on `Backend` below.
+A backend registers under a name in the `dropbench.backends` entry-point group; its `role`
+says whether it is a candidate (scored) or the reference (the ground truth scored against).
+Settings are a typed, validated mapping declared with `Option`s; a class declares only its
+own and `all_options()` merges them with its bases' and COMMON."""
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from importlib.metadata import entry_points
@@ -73,15 +76,24 @@ def parse_settings(options: dict, given: dict) -> dict:
 
 
 class Backend:
-    name = "?"
-    options: dict = {}
+    role = "candidate"       # "reference": the ground truth every candidate is scored against
+    options: dict = {}       # this class's own options (bases' and COMMON are merged in)
+
+    @classmethod
+    def all_options(cls) -> dict:
+        out = dict(COMMON)
+        for klass in reversed(cls.__mro__):
+            out.update(vars(klass).get("options", {}))
+        return out
 
     @classmethod
     def available(cls) -> tuple[bool, str]:
+        """(ok, device string or why not). May load drivers that abort a process: the harness
+        calls it only inside a probe subprocess (harness.doctor.probe_backends)."""
         return True, ""
 
     def settings(self, given: dict) -> dict:
-        return parse_settings({**COMMON, **self.options}, given)
+        return parse_settings(self.all_options(), given)
 
     def cache_identity(self, settings: dict) -> dict | None:
         """What besides scene and settings fixes this backend's image (for the GT cache);
@@ -93,6 +105,13 @@ class Backend:
 
     def render(self) -> Frame:
         raise NotImplementedError
+
+    def reseed(self, scene: Scene, settings: dict) -> None:
+        """Render further frames of the prepared scene with other sampling settings (a GT
+        shard's seed and spp). The default prepares again; a backend overrides it to keep
+        what it compiled."""
+        self.close()
+        self.prepare(scene, settings)
 
     def extra_coverage(self):
         """Droplet coverage (H, W) when frames carry none; rendered after the timed frames."""
@@ -107,9 +126,24 @@ def registry() -> dict:
     return {ep.name: ep for ep in entry_points(group="dropbench.backends")}
 
 
-def load_backend(name: str):
+def check_names(names) -> None:
     reg = registry()
-    if name not in reg:
-        raise InputError("--backend", f"unknown backend {name!r}; installed: "
-                         f"{', '.join(sorted(reg)) or 'none'}")
-    return reg[name].load()
+    for n in names:
+        if n not in reg:
+            raise InputError("--backend", f"unknown backend {n!r}; installed: "
+                             f"{', '.join(sorted(reg)) or 'none'}")
+
+
+def load_backend(name: str):
+    check_names([name])
+    return registry()[name].load()
+
+
+@functools.lru_cache(maxsize=None)
+def reference_name() -> str:
+    """The registered backend whose role is 'reference' (the ground truth)."""
+    refs = [n for n, ep in sorted(registry().items()) if ep.load().role == "reference"]
+    if len(refs) != 1:
+        raise InputError("--backend", f"expected one installed reference backend, found "
+                         f"{refs or 'none'}: reinstall dropbench")
+    return refs[0]

@@ -10,7 +10,6 @@ from .gl.lod import levels
 
 
 class GLTessBackend(GLDropletBackend):
-    name = "gl-tess"
     stages = dict(vertex_shader="droplet_tess.vert", tess_control_shader="droplet_tess.tesc",
                   tess_evaluation_shader="droplet_tess.tese",
                   fragment_shader="droplet_tess.frag")
@@ -29,7 +28,6 @@ class GLTessBackend(GLDropletBackend):
         "draw_vertices": Option(65535, "split droplet draws so one draw tessellates at most "
                                 "this many vertices (Mesa llvmpipe 22.3 corrupts larger "
                                 "draws); 0 = never split", int, lo=0, hi=2**31 - 1),
-        **GLDropletBackend.common_options,
     }
 
     def defines(self, settings):
@@ -37,7 +35,8 @@ class GLTessBackend(GLDropletBackend):
                 "SHADE_ON_SPHERE": settings["shading_point"] == "sphere"}
 
     def uniforms(self, scene, settings):
-        return {"u_lod_px": settings["lod_px"], "u_fixed_level": settings["fixed_level"]}
+        return {"u_lod_px": settings["lod_px"], "u_fixed_level": settings["fixed_level"],
+                "u_px_scale": scene.camera.px_scale}
 
     def patch_batch(self, scene, settings):
         """A draw of n patches at level L makes n (L+1)^2 vertices; the largest level comes

@@ -89,13 +89,11 @@ def mean_scale(level: int) -> float:
 def droplet_levels(scene: Scene, tol_px: float, max_level: int = 6) -> np.ndarray:
     """Subdivision per droplet so its silhouette deviates < tol_px from the sphere's."""
     cam = scene.camera
-    v = cam.view_matrix()
-    c = scene.droplets.centers.astype(np.float64) @ v[:3, :3].T + v[:3, 3]
+    c = cam.to_view(scene.droplets.centers)
     z = -c[:, 2]
     d = np.linalg.norm(c, axis=1)
     d_eff = np.maximum(np.where(z > 0, z * z / d, 0.0), 1e-6)
-    px = 0.5 * cam.resolution[1] / math.tan(math.radians(cam.fov_y_deg) / 2)
-    r_px = scene.droplets.radii.astype(np.float64) * px / d_eff
+    r_px = scene.droplets.radii.astype(np.float64) * cam.px_scale / d_eff
     errs = np.array([0.5 * icosphere(k)[2] for k in range(max_level + 1)])
     ok = r_px[:, None] * errs[None, :] <= tol_px
     return np.where(ok.any(axis=1), ok.argmax(axis=1), max_level)
@@ -192,7 +190,7 @@ def sun_envmap(scene: Scene, min_width: int = envmod.LATLONG_SIZE[0]):
 
 
 class MitsubaBackend(Backend):
-    name = "mitsuba"
+    role = "reference"
     options = {
         "spp": Option(64, "samples per pixel", int, lo=1, hi=1 << 20),
         "seed": Option(0, "sampler seed", int, lo=0, hi=2**31 - 1),
@@ -367,9 +365,11 @@ class MitsubaBackend(Backend):
 
     RESEED_KEYS = ("seed", "spp", "coverage_spp", "warmup", "frames")
 
-    def reseed(self, settings: dict) -> None:
+    def reseed(self, scene: Scene, settings: dict) -> None:
         """Render further shards of the prepared scene: only sampling settings may change."""
         changed = {k for k in settings if settings[k] != self.s.get(k)} - set(self.RESEED_KEYS)
+        if scene.id != self.scene.id:
+            changed.add("scene")
         if changed:
             raise ValueError(f"reseed cannot change {sorted(changed)}: prepare again")
         self.s = dict(settings)

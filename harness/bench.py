@@ -28,19 +28,15 @@ CONTROL = "test_control"
 
 
 def device_fingerprint() -> dict:
-    from backends.base import load_backend
-    fp = {"cpu": fingerprint.cpu_model(), "gl": None, "mitsuba": None}
-    try:
-        ok, why = load_backend("gl-tess").available()
-        fp["gl"] = why if ok else None
-    except Exception:                      # noqa: BLE001 - no GL: a fingerprint still
-        pass
-    try:
-        ok, why = load_backend("mitsuba").available()
-        fp["mitsuba"] = why if ok else None
-    except Exception:                      # noqa: BLE001
-        pass
-    return fp
+    """What the figures depend on: the CPU, the GL device and the reference's device (keys
+    'gl' and 'mitsuba' kept as they are, so saved baselines still match)."""
+    from backends.base import reference_name
+    from .doctor import probe_backends
+    ref = reference_name()
+    probes = probe_backends(["gl-tess", ref])
+    return {"cpu": fingerprint.cpu_model(),
+            **{k: why if ok else None for k, (ok, why) in
+               (("gl", probes["gl-tess"]), ("mitsuba", probes[ref]))}}
 
 
 def device_id(fp: dict) -> str:

@@ -114,10 +114,10 @@ def cmd_scene_new(a):
 
 
 def cmd_render(a):
-    from . import folders, render_job
+    from . import doctor, folders, render_job
     from backends.base import load_backend
     cls = load_backend(a.backend)
-    ok, why = cls.available()
+    ok, why = doctor.probe_backends([a.backend])[a.backend]
     if not ok:
         print(f"error: backend {a.backend} is not available here: {why}", file=sys.stderr)
         return 3
@@ -146,7 +146,7 @@ def _gt_settings(a):
     from backends.base import load_backend
     from . import runs
     extra = _settings(a.gt_set)
-    load_backend(runs.GT)().settings({"spp": a.gt_spp, **extra})
+    load_backend(runs.reference_name())().settings({"spp": a.gt_spp, **extra})
     if a.gt_target is not None:
         for k in ("spp", "seed"):
             if k in extra:
@@ -232,18 +232,10 @@ def cmd_run(a):
     from . import output, report, runs
     scene = _scene(a)
     classes = runs.backend_classes(a.backend)
-    # each probe opens a context or starts a JIT: ask every backend once
-    probes = {n: c.available() for n, c in classes.items() if n != runs.GT}
-    avail = {n: classes[n] for n, (ok, _) in probes.items() if ok}
-    unavailable = {n: why for n, (ok, why) in probes.items() if not ok}
-    settings = runs.split_settings(_settings(a.set), avail)
     gt = _gt_settings(a)
     _resources(a)
-    if gt is not None:
-        ok, why = registry_available(runs.GT)
-        if not ok:
-            print(f"warning: no ground truth ({why}); errors are not measured", file=sys.stderr)
-            gt = None
+    avail, unavailable, gt = _probe(classes, gt)
+    settings = runs.split_settings(_settings(a.set), avail)
     config = runs.config_id(scene.id, runs.effective_settings(settings, avail), gt,
                             not a.no_ablation)
     run_dir = _run_folder(a, scene)
@@ -301,9 +293,18 @@ def _entry_lines(point) -> list[str]:
     return lines
 
 
-def registry_available(name):
-    from backends.base import load_backend
-    return load_backend(name).available()
+def _probe(classes, gt):
+    """Probe the candidates and (with a GT request) the reference at once, in subprocesses:
+    (available classes, {name: why not} for the others, the GT request or None)."""
+    from . import doctor, runs
+    ref = runs.reference_name()
+    probes = doctor.probe_backends([*classes, *([ref] if gt is not None else [])])
+    if gt is not None and not probes[ref][0]:
+        print(f"warning: no ground truth ({probes[ref][1]}); errors are not measured",
+              file=sys.stderr)
+        gt = None
+    avail = {n: c for n, c in classes.items() if probes[n][0]}
+    return avail, {n: probes[n][1] for n in classes if n not in avail}, gt
 
 
 def cmd_sweep(a):
@@ -313,29 +314,26 @@ def cmd_sweep(a):
     grid = runs.parse_grid(a.grid)
     if not grid:
         raise InputError("--grid", "give at least one, e.g. --grid 'lod_px=0.5,1,2'")
-    classes = {n: c for n, c in runs.backend_classes(a.backend).items()
-               if n != runs.GT and c.available()[0]}
-    if not classes:
-        raise InputError("--backend", "no available backend to sweep")
     base_sets = _settings(a.set)
     gt = _gt_settings(a)
     resources = _resources(a)
-    if gt is not None and not registry_available(runs.GT)[0]:
-        gt = None
+    classes, _, gt = _probe(runs.backend_classes(a.backend), gt)
+    if not classes:
+        raise InputError("--backend", "no available backend to sweep")
     base_scene = _scene(a)
     results = folders.writable(Path(a.results))
     name = folders.check_name(a.name) if a.name else \
         runs.sweep_name(base_scene, grid, classes, base_sets, gt, not a.no_ablation)
     sweep_dir = results / name
     # every point's scene and settings are built and checked before any is rendered
-    scenes, todo = {}, []
+    scenes = {(a.particles, a.seed, tuple(base_scene.camera.resolution)): base_scene}
+    todo = []
     for values in runs.sweep_points(grid):
         sv = {k: values.get(k) for k in runs.SCENE_KEYS}
         key = (sv["particles"] or a.particles, a.seed if sv["seed"] is None else sv["seed"],
                tuple(sv["resolution"] or base_scene.camera.resolution))
         if key not in scenes:
-            scenes[key] = base_scene if key == (a.particles, a.seed, tuple(
-                base_scene.camera.resolution)) else scene_from_arg(a.scene, *key)
+            scenes[key] = scene_from_arg(a.scene, *key)
         sets = {**base_sets, **{k: v for k, v in values.items() if k not in runs.SCENE_KEYS}}
         settings = runs.split_settings(sets, classes)
         scene = scenes[key]
@@ -410,7 +408,7 @@ def cmd_gt(a):
     from .metrics import tonemap
     scene = _scene(a)
     gt = _settings(a.gt_set)
-    load_backend(runs.GT)().settings({"spp": a.shard_spp, **gt})
+    load_backend(runs.reference_name())().settings({"spp": a.shard_spp, **gt})
     if a.max_spp < a.shard_spp:
         raise InputError("--max-spp", f"must be at least --shard-spp ({a.shard_spp}), got "
                          f"{a.max_spp}")

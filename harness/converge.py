@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from backends.base import reference_name
 from . import isolate, metrics
 
 
@@ -27,7 +28,7 @@ def shard_job(scene_spec: dict, gt: dict, seed: int, spp: int, out_root: Path,
                 "seed": seed}
     if not coverage:
         settings["coverage_spp"] = 0          # one shard renders the droplet mask
-    return {**scene_spec, "backend": "mitsuba", "settings": settings,
+    return {**scene_spec, "backend": reference_name(), "settings": settings,
             "out": str(Path(out_root) / f"shard-{seed}")}
 
 

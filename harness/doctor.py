@@ -8,6 +8,7 @@ import subprocess
 import sys
 import time
 
+from backends.mitsuba_gt import VARIANTS
 from . import fingerprint
 
 GL_PROBE = r"""
@@ -84,20 +85,46 @@ except Exception as e:
 print(json.dumps(out))
 """
 
-VARIANTS = ("cuda_ad_rgb", "llvm_ad_rgb", "scalar_rgb")
+BACKEND_PROBE = r"""
+import json, sys
+from backends.base import load_backend
+ok, why = load_backend(sys.argv[1]).available()
+print(json.dumps({"ok": bool(ok), "why": str(why)}))
+"""
+
+
+def _start(code, *args):
+    return subprocess.Popen([sys.executable, "-c", code, *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+
+
+def _result(p, timeout=180) -> dict:
+    try:
+        out, err = p.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        p.kill()
+        p.communicate()
+        return {"error": f"timed out after {timeout} s"}
+    lines = [ln for ln in out.splitlines() if ln.startswith("{")]
+    if p.returncode != 0 or not lines:
+        tail = " | ".join(ln for ln in err.strip().splitlines()[-2:])
+        return {"error": f"probe died (status {p.returncode}): {tail or 'no output'}"}
+    return json.loads(lines[-1])
 
 
 def _probe(code, *args, timeout=180):
-    try:
-        p = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True,
-                           timeout=timeout)
-    except subprocess.TimeoutExpired:
-        return {"error": f"timed out after {timeout} s"}
-    lines = [ln for ln in p.stdout.splitlines() if ln.startswith("{")]
-    if p.returncode != 0 or not lines:
-        tail = " | ".join(ln for ln in p.stderr.strip().splitlines()[-2:])
-        return {"error": f"probe died (status {p.returncode}): {tail or 'no output'}"}
-    return json.loads(lines[-1])
+    return _result(_start(code, *args), timeout)
+
+
+def probe_backends(names) -> dict:
+    """name -> (ok, device string or why not): each backend's available(), run concurrently
+    in subprocesses (a driver that aborts takes only its probe down)."""
+    procs = {n: _start(BACKEND_PROBE, n) for n in names}
+    out = {}
+    for n, p in procs.items():
+        r = _result(p)
+        out[n] = (r["ok"], r["why"]) if "ok" in r else (False, r["error"])
+    return out
 
 
 def collect() -> dict:

@@ -83,11 +83,9 @@ def ref_alpha0(R, d_eff, px_scale, dp):
 class Evaluator:
     def __init__(self, device: int | None = None):
         from backends import gl
-        import shaders
         self.ctx = gl.create_context(device if device is not None else gl.egl_device_env())
         self.device = gl.device_string(self.ctx)
-        self.kernels = {name: self.ctx.compute_shader(shaders.source("numerics.comp",
-                                                                     {"FUNC": k}))
+        self.kernels = {name: gl.compute(self.ctx, "numerics.comp", {"FUNC": k})
                         for name, k in FUNCS.items()}
 
     def run(self, func: str, inputs) -> np.ndarray:

@@ -58,7 +58,7 @@ def run(job: dict) -> dict:
 
 
 def run_shards(job: dict) -> list[dict]:
-    """Several seeds of one scene after a single prepare (a backend with reseed(): mitsuba):
+    """Several seeds of one scene after a single prepare (Backend.reseed):
     job['shards'] = [{'seed': s, 'coverage_spp': c, 'out': dir}, ...]. Each shard is an
     ordinary job folder and GT cache entry; cached shards are restored, not rendered."""
     scene = _scene(job)
@@ -79,7 +79,7 @@ def run_shards(job: dict) -> list[dict]:
         try:
             for n, (i, sh, st, ckey) in enumerate(todo):
                 if n:
-                    backend.reseed(st)
+                    backend.reseed(scene, st)
                 results[i] = _frames_and_write(job, scene, backend, st,
                                                prepare_ms if n == 0 else 0.0, ckey, sh["out"])
         finally:

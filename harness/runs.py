@@ -12,24 +12,24 @@ from pathlib import Path
 
 import numpy as np
 
-from backends.base import COMMON, registry
+from backends.base import check_names, reference_name, registry
 from scenes import InputError, io as scene_io
 from scenes.model import MAX_DROPLETS, check_int
 from . import droplet_metrics, evaluate, folders, isolate, metrics, output
 
-GT = "mitsuba"
 GT_TARGET = 0.98     # droplet-region noise-floor SSIM a reference must reach to count as converged
 SCENE_KEYS = ("particles", "seed", "resolution")
 
 
 def backend_classes(names=None) -> dict:
+    """The candidate backends named (default: every installed one), name -> class."""
+    check_names(names or [])
+    ref = reference_name()
+    if ref in (names or []):
+        raise InputError("--backend", f"{ref} is the reference: every run renders it unless "
+                         "--no-gt; name only the backends to score")
     reg = registry()
-    if names:
-        for n in names:
-            if n not in reg:
-                raise InputError("--backend", f"unknown backend {n!r}; installed: "
-                                 f"{', '.join(sorted(reg))}")
-    return {n: reg[n].load() for n in (names or sorted(reg)) if n in reg}
+    return {n: reg[n].load() for n in (names or sorted(reg)) if n != ref}
 
 
 def split_settings(pairs: dict, classes: dict) -> dict:
@@ -38,7 +38,7 @@ def split_settings(pairs: dict, classes: dict) -> dict:
     for k, v in pairs.items():
         target, _, key = k.rpartition(".")
         names = [target] if target else [n for n, c in classes.items()
-                                         if key in c.options or key in COMMON]
+                                         if key in c.all_options()]
         if target and target not in classes:
             raise InputError(f"--set {k}", f"backend {target!r} is not in this run "
                              f"({', '.join(classes)})")
@@ -114,11 +114,11 @@ def reference_jobs(gt: dict, conv: dict | None, settings: dict, ablation: bool) 
     (common random numbers: where a scene part is the same, so is its noise)."""
     base = {k: v for k, v in gt.items() if k not in (*CONVERGE_KEYS, "seeds")}
     spp = conv["spp"] if conv is not None else gt.get("spp", 64)
-    jobs = {"null": (GT, {**base, "spp": min(spp, NULL_MAX_SPP), "seed": 0,
+    jobs = {"null": (reference_name(), {**base, "spp": min(spp, NULL_MAX_SPP), "seed": 0,
                           "coverage_spp": 0}, "gt-null", {"droplets": "none"})}
     if ablation:
         for ab in ("envonly", "isolated"):
-            jobs[ab] = (GT, {**base, "spp": min(spp, ABLATION_MAX_SPP), "seed": 0,
+            jobs[ab] = (reference_name(), {**base, "spp": min(spp, ABLATION_MAX_SPP), "seed": 0,
                              "coverage_spp": 0, "ablation": ab}, f"gt-{ab}", {})
         if "gl-impostor" in settings:
             jobs["hi"] = ("gl-impostor", {**settings["gl-impostor"],
@@ -165,9 +165,9 @@ def run_point(ref: dict, settings: dict, point_dir: Path, gt: dict | None,
     elif gt is not None:
         base = {k: v for k, v in gt.items() if k != "seeds"}
         for seed in gt.get("seeds", (0, 1)):
-            gt_entries.append(job(GT, {**base, "seed": seed}, f"gt-seed{seed}"))
+            gt_entries.append(job(reference_name(), {**base, "seed": seed}, f"gt-seed{seed}"))
     entries = {name: old["entries"][name] if kept(old.get("entries", {}).get(name))
-               else job(name, st, name) for name, st in settings.items() if name != GT}
+               else job(name, st, name) for name, st in settings.items() if name != reference_name()}
     refs = {}
     if gt is not None and any(kept(g) for g in gt_entries):
         for name, (backend, st, sub, extra) in reference_jobs(gt, conv, settings,
@@ -223,11 +223,11 @@ def converging_gt(ref, gt: dict, point_dir: Path, timeout_s, progress=None, clie
     if (Path(r["dirs"][0]) / "coverage.npy").exists():
         output.write_npy(d / "coverage.npy", np.load(Path(r["dirs"][0]) / "coverage.npy"))
     rel = [str(Path(x).resolve().relative_to(Path(point_dir).resolve())) for x in r["dirs"]]
-    entry = {"status": "ok", "backend": GT, "dir": "gt", "device": first.get("device"),
+    entry = {"status": "ok", "backend": reference_name(), "dir": "gt", "device": first.get("device"),
              "settings": {**first["settings"], "spp": r["spp"], "seed": None},
              "shards": r["shards"], "shard_dirs": rel, "seconds": r["seconds"]}
     if progress:
-        progress(GT, entry)
+        progress(reference_name(), entry)
     conv = {k: r[k] for k in ("converged", "target", "estimator", "spp", "shards", "seconds",
                               "history", "standard_error")}
     conv.update(mom_bias=bias, estimator_used=used, estimator_note=note)

@@ -158,11 +158,23 @@ class Camera:
         p[3, 2] = -1.0
         return p
 
+    def to_view(self, points: np.ndarray) -> np.ndarray:
+        """World points (N,3) -> view space (float64; the camera looks along -z)."""
+        v = self.view_matrix()
+        return np.asarray(points, np.float64) @ v[:3, :3].T + v[:3, 3]
+
+    @property
+    def px_scale(self) -> float:
+        """Output pixels per unit tangent of the view angle, 0.5 * max(sx*w, sy*h): a sphere
+        of radius R at effective distance d spans R / d * px_scale pixels."""
+        p = self.projection_matrix()
+        w, h = self.resolution
+        return 0.5 * max(p[0, 0] * w, p[1, 1] * h)
+
     def project(self, points: np.ndarray) -> np.ndarray:
         """World points (N,3) -> pixel coordinates (N,2), origin top-left, y down, pixel
         centres at half-integers; plus view depth (N,) as the third column."""
-        v = self.view_matrix()
-        pv = np.asarray(points, np.float64) @ v[:3, :3].T + v[:3, 3]
+        pv = self.to_view(points)
         f = 1.0 / math.tan(math.radians(self.fov_y_deg) / 2)
         w, h = self.resolution
         z = -pv[:, 2]

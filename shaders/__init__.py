@@ -1,5 +1,9 @@
 """GLSL sources. `source(name, defines)` expands `#include "file.glsl"` (each file once) and
-puts `#version` and the defines first, so every GL backend composes the same library files."""
+puts `#version` and the defines first, so every GL backend composes the same library files.
+Line numbers say the file: line L of the n-th shader file is numbered (n+1)*STRIDE + L
+(`#line`), so a compile log names the file and line it came from once `explain(log)`
+rewrites it. (The source-string number of `#line L N` would be the standard way, but Mesa
+22.3 drops it from semantic errors.)"""
 from __future__ import annotations
 
 import re
@@ -7,14 +11,33 @@ from pathlib import Path
 
 DIR = Path(__file__).parent
 _INCLUDE = re.compile(r'^\s*#include\s+"([^"]+)"\s*$', re.M)
+STRIDE = 10000
+# Mesa writes "S:L(C): error", NVIDIA "S(L) : error"
+_LOCATION = re.compile(r"^(\d+)(?::(\d+)\(\d+\)|\((\d+)\))", re.M)
+
+
+def files() -> list[str]:
+    """Every shader file, in source-number order."""
+    return sorted(p.name for p in DIR.iterdir() if p.suffix in
+                  {".glsl", ".vert", ".frag", ".geom", ".tesc", ".tese", ".comp"})
 
 
 def _expand(name: str, seen: set) -> str:
     if name in seen:
         return ""
     seen.add(name)
-    text = (DIR / name).read_text()
-    return _INCLUDE.sub(lambda m: _expand(m.group(1), seen), text)
+    base = (files().index(name) + 1) * STRIDE
+    lines = (DIR / name).read_text().split("\n")
+    if len(lines) >= STRIDE:
+        raise ValueError(f"{name}: {len(lines)} lines; shaders.STRIDE allows {STRIDE - 1}")
+    out = [f"#line {base + 1}"]
+    for i, line in enumerate(lines):
+        m = _INCLUDE.match(line)
+        if m:
+            out += [_expand(m.group(1), seen), f"#line {base + i + 2}"]
+        else:
+            out.append(line)
+    return "\n".join(out)
 
 
 def source(name: str, defines: dict | None = None) -> str:
@@ -23,4 +46,14 @@ def source(name: str, defines: dict | None = None) -> str:
         if v is False or v is None:
             continue
         head.append(f"#define {k}" + ("" if v is True else f" {v}"))
-    return "\n".join(head) + "\n#line 1\n" + _expand(name, set())
+    return "\n".join(head) + "\n" + _expand(name, set())
+
+
+def explain(log: str) -> str:
+    """A compile log with each 'N:L' source location written as 'file:L'."""
+    names = files()
+
+    def where(m):
+        n, line = divmod(int(m.group(2) or m.group(3)), STRIDE)
+        return f"{names[n - 1]}:{line}" if 0 < n <= len(names) else m.group(0)
+    return _LOCATION.sub(where, log)

@@ -4,31 +4,27 @@ import sys
 
 import pytest
 
-
-@functools.lru_cache(maxsize=None)
-def gl_available():
-    from backends.gl_tess import GLTessBackend
-    return GLTessBackend.available()
-
-
-@pytest.fixture
-def need_gl():
-    ok, why = gl_available()
-    if not ok:
-        pytest.skip(f"no GL: {why}")
+# marker -> the backend whose probe decides whether tests with that marker can run here
+NEEDS = {"gl": "gl-tess", "mitsuba": "mitsuba"}
 
 
 @functools.lru_cache(maxsize=None)
-def mitsuba_available():
-    from backends.mitsuba_gt import MitsubaBackend
-    return MitsubaBackend.available()
+def _probes() -> dict:
+    from harness.doctor import probe_backends
+    return probe_backends(sorted(set(NEEDS.values())))
 
 
-@pytest.fixture
-def need_mitsuba():
-    ok, why = mitsuba_available()
-    if not ok:
-        pytest.skip(f"no Mitsuba: {why}")
+def pytest_collection_modifyitems(config, items):
+    """The gl / mitsuba markers gate: where the probe fails, those tests skip with its reason
+    (and a test that needs GL without the marker fails loudly instead of skipping)."""
+    if not any(m in item.keywords for item in items for m in NEEDS):
+        return
+    probes = _probes()
+    for item in items:
+        for mark, backend in NEEDS.items():
+            ok, why = probes[backend]
+            if mark in item.keywords and not ok:
+                item.add_marker(pytest.mark.skip(reason=f"no {mark}: {why}"))
 
 
 @pytest.fixture(autouse=True)

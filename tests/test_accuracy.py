@@ -13,7 +13,7 @@ from harness import converge as cv, droplet_metrics as dm, floor as floormod, ru
 from scenes import Droplets, io
 from tests.conftest import frozen, run_cli
 
-pytestmark = [pytest.mark.usefixtures("need_gl"), pytest.mark.usefixtures("need_mitsuba")]
+pytestmark = [pytest.mark.gl, pytest.mark.mitsuba]
 SPP = "128"
 
 

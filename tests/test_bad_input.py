@@ -272,11 +272,12 @@ _SETS = ["frames", "warmup", "lod_px", "culling", "supersample", "peel_layers", 
 
 
 @settings(max_examples=150, deadline=None, suppress_health_check=list(HealthCheck))
+@pytest.mark.gl
 @given(flags=st.lists(_pairs(_FLAGS), max_size=4, unique_by=lambda p: p[0]),
        sets=st.lists(_pairs(_SETS[:6]) | _pairs(_SETS), max_size=2),
        gt=st.booleans())
 def test_property_cli_values_give_input_error_or_start_work(flags, sets, gt, tmp_path,
-                                                             monkeypatch, capsys, need_gl):
+                                                             monkeypatch, capsys):
     """`run` with random values: it either exits 2 with one line before any work, or reaches
     the rendering stage (stubbed here) with everything validated."""
     from harness import cli, runs

@@ -7,7 +7,7 @@ import pytest
 from harness import bench
 from scenes import InputError
 
-pytestmark = [pytest.mark.gl, pytest.mark.usefixtures("need_gl")]
+pytestmark = pytest.mark.gl
 SELECT = "(test_gl and tess and spray and 1e4 and cascade) or test_control"
 
 

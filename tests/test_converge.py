@@ -10,7 +10,7 @@ import pytest
 from harness import converge as cv
 from tests.conftest import frozen, run_cli
 
-pytestmark = [pytest.mark.mitsuba, pytest.mark.usefixtures("need_mitsuba")]
+pytestmark = pytest.mark.mitsuba
 GT = {"max_depth": 16}
 
 
@@ -110,15 +110,19 @@ def test_batched_shards_equal_single_shard_jobs(tmp_path, monkeypatch):
 
 def test_reseed_refuses_a_setting_that_changes_the_scene():
     from backends.mitsuba_gt import MitsubaBackend
+    from scenes.generators import generate
     b = MitsubaBackend()
-    b.s = b.settings({})
-    b.reseed({**b.s, "seed": 5, "spp": 8})
+    b.s, b.scene = b.settings({}), generate("cloud", 5, 0, (8, 8))
+    b.reseed(b.scene, {**b.s, "seed": 5, "spp": 8})
     assert b.s["seed"] == 5
     with pytest.raises(ValueError, match="geometry"):
-        b.reseed({**b.s, "geometry": "exact"})
+        b.reseed(b.scene, {**b.s, "geometry": "exact"})
+    with pytest.raises(ValueError, match="scene"):
+        b.reseed(generate("cloud", 5, 1, (8, 8)), b.s)
 
 
-def test_run_with_a_converging_gt_says_whether_it_converged(tmp_path, need_gl):
+@pytest.mark.gl
+def test_run_with_a_converging_gt_says_whether_it_converged(tmp_path):
     common = ("run", "hard-cases:grazing-sun", "--particles", "6", "--resolution", "48x27",
               "--backend", "gl-tess", "--gt-spp", "4", "--results", tmp_path)
     p = run_cli(*common, "--name", "ok", "--gt-target", "0.9", "--gt-max-spp", "1024")
@@ -176,7 +180,8 @@ def test_dropletpath_agrees_with_volpath_in_distribution(tmp_path):
     assert np.any(np.abs(d3.mean(0) - d2.mean(0)) > 4 * se)
 
 
-def test_knobs_measure_variance_and_mismatch(tmp_path, need_gl):
+@pytest.mark.gl
+def test_knobs_measure_variance_and_mismatch(tmp_path):
     p = run_cli("knobs", "hard-cases:grazing-sun", "--particles", "6", "--resolution", "48x27",
                 "--sun", "0.5,2", "--roughness", "0.02,0.3", "--shards", "6", "--shard-spp",
                 "4", "--results", tmp_path, "--name", "k")
@@ -201,7 +206,8 @@ def test_knobs_bad_list_is_one_line_exit_2(tmp_path):
     assert p.returncode == 2 and p.stderr.count("\n") == 1 and "--sun" in p.stderr
 
 
-def test_knobs_without_a_droplet_region_say_so(tmp_path, need_gl):
+@pytest.mark.gl
+def test_knobs_without_a_droplet_region_say_so(tmp_path):
     p = run_cli("knobs", "hard-cases:subpixel-far", "--particles", "3", "--resolution", "48x27",
                 "--sun", "0.5", "--roughness", "0.02", "--shards", "6", "--shard-spp", "2",
                 "--results", tmp_path)

@@ -9,7 +9,7 @@ from scenes.shapes import ray_mesh_t
 from scenes.visibility import surface_crossing
 from tests.gl_helpers import render
 
-pytestmark = [pytest.mark.gl, pytest.mark.usefixtures("need_gl")]
+pytestmark = pytest.mark.gl
 MODES = ("occlusion", "cascade", "occlusion-hiz")
 
 

@@ -15,7 +15,6 @@ import pytest
 from harness import output
 from tests.conftest import run_cli
 
-pytestmark = pytest.mark.usefixtures("need_gl")
 TINY = ["--particles", "300", "--resolution", "96x54"]
 
 RUN_JSON_KEYS = {"status": str, "backend": str, "settings": dict, "scene": dict,
@@ -64,7 +63,8 @@ def check_report(path: Path, base: Path, expect_images=True):
     return text
 
 
-def test_run_writes_results_and_a_readable_report(tmp_path, need_mitsuba):
+@pytest.mark.mitsuba
+def test_run_writes_results_and_a_readable_report(tmp_path):
     p = run_cli("run", "hard-cases:grazing-sun", *TINY, "--gt-spp", "8", "--results", tmp_path,
                 "--name", "r1", "--set", "lod_px=1")
     assert p.returncode == 0, p.stderr

@@ -8,7 +8,7 @@ from scenes.generators import HARD_CASES, generate
 from tests.gl_helpers import lod_levels, render, single
 from tests import reference_model as ref
 
-pytestmark = [pytest.mark.gl, pytest.mark.usefixtures("need_gl")]
+pytestmark = pytest.mark.gl
 
 
 def silhouette_distance_px(scene, k=0):

@@ -8,7 +8,7 @@ from scenes.generators import HARD_CASES, generate
 from tests.gl_helpers import render, single
 from tests.test_gl_tess import silhouette_distance_px
 
-pytestmark = [pytest.mark.gl, pytest.mark.usefixtures("need_gl")]
+pytestmark = pytest.mark.gl
 
 
 @pytest.mark.parametrize("case", ["centre", "close-corner"])

@@ -15,7 +15,7 @@ from skimage.metrics import structural_similarity
 from tests.conftest import run_cli
 from tests.gl_helpers import render, single
 
-pytestmark = [pytest.mark.mitsuba, pytest.mark.usefixtures("need_mitsuba")]
+pytestmark = pytest.mark.mitsuba
 SSIM = dict(data_range=1, channel_axis=-1, gaussian_weights=True, sigma=1.5,
             use_sample_covariance=False)
 
@@ -29,7 +29,8 @@ def gt(scene, coverage_spp=0, **settings):
     return fr, cov
 
 
-def test_opaque_only_scene_matches_gl(need_gl):
+@pytest.mark.gl
+def test_opaque_only_scene_matches_gl():
     s0 = generate("tire-spray", 10, 0, resolution=(320, 180))
     scene = Scene("opaque", s0.camera, Droplets(np.zeros((0, 3)), np.zeros(0)),
                   sun=s0.sun, occluders=s0.occluders)
@@ -40,7 +41,8 @@ def test_opaque_only_scene_matches_gl(need_gl):
     np.testing.assert_allclose(g.image.mean(axis=(0, 1)), m.image.mean(axis=(0, 1)), rtol=2e-3)
 
 
-def test_single_droplet_same_pixels(need_gl):
+@pytest.mark.gl
+def test_single_droplet_same_pixels():
     cam = Camera(position=(0, 0, 3), target=(0, 0, 0), resolution=(320, 180))
     scene = single((0.5, 0.2, 0), 0.15, cam=cam)
     g = render(scene, supersample=4)
@@ -55,7 +57,8 @@ def test_single_droplet_same_pixels(need_gl):
 
 
 @pytest.mark.parametrize("radius_deg", [0.5, 0.1])
-def test_sun_disk_has_the_scene_irradiance(need_mitsuba, radius_deg):
+@pytest.mark.mitsuba
+def test_sun_disk_has_the_scene_irradiance(radius_deg):
     """A white Lambertian plane facing the sun, lit by the envmap with the painted disk only,
     must show E / pi: checks Mitsuba's lat-long convention and the disk's normalisation --
     also for a disk only ~2 texels across its radius at the capped map width."""

@@ -8,7 +8,7 @@ from hypothesis import given, settings, strategies as st
 from harness import numerics as nm
 from tests.conftest import run_cli
 
-pytestmark = [pytest.mark.gl, pytest.mark.usefixtures("need_gl")]
+pytestmark = pytest.mark.gl
 
 # float32 limits, stated: relative error of t = sin(beta) away from the special points, at
 # the caustic (a double root: error ~ sqrt(eps)), and at the back pole for n near 2, where

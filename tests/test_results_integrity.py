@@ -17,7 +17,6 @@ import pytest
 from harness import folders, gt_cache
 from tests.conftest import run_cli
 
-pytestmark = pytest.mark.usefixtures("need_gl")
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ["--particles", "60", "--resolution", "48x27", "--set", "warmup=0", "--set", "frames=1"]
 IMP = ["--backend", "gl-impostor"]
@@ -115,7 +114,8 @@ def _mitsuba_render(out, spp=2):
 
 
 @pytest.mark.parametrize("damage", ["truncate", "zero", "run.json", "manifest", "delete"])
-def test_a_damaged_gt_cache_entry_is_rendered_again(damage, tmp_path, need_mitsuba):
+@pytest.mark.mitsuba
+def test_a_damaged_gt_cache_entry_is_rendered_again(damage, tmp_path):
     r, _ = _mitsuba_render(tmp_path / "a")
     assert r["cache_hit"] is False
     entry = gt_cache.root() / r["cache_key"]

@@ -11,7 +11,6 @@ from scenes import Box, Camera, Cylinder, Droplets, Plane, Scene, Sun, io
 from scenes.model import Checker
 from tests.conftest import run_cli
 
-pytestmark = pytest.mark.usefixtures("need_gl")
 FAST = ["--set", "warmup=0", "--set", "frames=1"]
 
 
@@ -141,7 +140,8 @@ def test_every_field_changes_the_render(field, base_file, base_render, tmp_path)
     assert io.load(tmp_path / "r" / "scene.toml").id == scene.id
 
 
-def test_sun_disk_radius_changes_the_ground_truth(base_file, tmp_path, need_mitsuba):
+@pytest.mark.mitsuba
+def test_sun_disk_radius_changes_the_ground_truth(base_file, tmp_path):
     f = _edited(base_file, tmp_path, _set("sun.angular_radius_deg", 3.0))
     spp = ["--set", "spp=4", "--set", "coverage_spp=1"]
     a, _ = _render(base_file, tmp_path / "a", "mitsuba", *spp)
@@ -149,8 +149,8 @@ def test_sun_disk_radius_changes_the_ground_truth(base_file, tmp_path, need_mits
     assert rec["scene"]["id"] == io.load(f).id and not np.array_equal(a, b)
 
 
-def test_run_sweep_and_gt_render_the_edited_file(base_file, base_render, tmp_path,
-                                                 need_mitsuba):
+@pytest.mark.mitsuba
+def test_run_sweep_and_gt_render_the_edited_file(base_file, base_render, tmp_path):
     """The issue's case: ior = 2.5 and fov 20 edited into a file; every command renders that
     scene, records its id and keeps the frozen copy it rendered."""
     edit = lambda d: (_set("material.ior", 2.5)(d), _set("camera.fov_y_deg", 20.0)(d))  # noqa

@@ -6,6 +6,7 @@ import ctypes
 import ctypes.util
 import math
 import os
+import re
 import time
 
 import numpy as np
@@ -38,37 +39,77 @@ def device_string(ctx) -> str:
     return f"{i['GL_VENDOR']} | {i['GL_RENDERER']} | {i['GL_VERSION']}"
 
 
+# One texture unit per sampler, for every GL program: a sampler uniform u_NAME reads unit
+# UNIT[NAME] (set once per program by `program`), and `bind` puts textures there.
+UNIT = {"env": 0, "opaque_depth": 1, "prev_depth": 2, "acc_color": 3, "acc_transmit": 4,
+        "layer_color": 5, "layer_transmit": 6, "hiz": 7, "prev_id": 8, "opaque_color": 9,
+        "tex": 10}
+
+
+class ShaderError(RuntimeError):
+    """A GLSL compile or link error, its locations written as file:line."""
+
+
 def program(ctx, defines=None, varyings=(), **stages):
-    """Compile a program from shader files: program(ctx, vertex_shader='x.vert', ...)."""
-    return ctx.program(varyings=varyings,
-                       **{k: shaders.source(v, defines) for k, v in stages.items()})
+    """Compile a program from shader files: program(ctx, vertex_shader='x.vert', ...). Its
+    sampler uniforms are pointed at their UNIT; prog.extra keeps the source text, so
+    set_uniforms can tell a misspelt name from one the compiler optimised away."""
+    import moderngl
+    src = {k: shaders.source(v, defines) for k, v in stages.items()}
+    try:
+        prog = ctx.program(varyings=varyings, **src)
+    except moderngl.Error as e:
+        raise ShaderError(shaders.explain(str(e))) from None
+    prog.extra = {"source": "\n".join(src.values()), "files": tuple(stages.values())}
+    set_uniforms(prog, {f"u_{k}": v for k, v in UNIT.items() if f"u_{k}" in prog})
+    return prog
 
 
-def set_uniforms(prog, values: dict):
-    for k, v in values.items():
-        if k in prog:
-            u = prog[k]
-            if isinstance(v, np.ndarray) and v.shape == (4, 4):
-                u.write(v.T.astype("f4").tobytes())      # GL is column-major
-            else:
-                u.value = v
+def compute(ctx, name, defines=None):
+    """A compute shader from a shader file (errors as file:line, like `program`)."""
+    import moderngl
+    try:
+        return ctx.compute_shader(shaders.source(name, defines))
+    except moderngl.Error as e:
+        raise ShaderError(shaders.explain(str(e))) from None
+
+
+def set_uniforms(progs, values: dict):
+    """Set uniforms on one program or on a group sharing them. A name declared by none of
+    the group's sources is a mistake (KeyError); one declared but optimised out is skipped."""
+    progs = progs if isinstance(progs, (list, tuple)) else [progs]
+    for k in values:
+        if not any(re.search(rf"\b{k}\b", p.extra["source"]) for p in progs):
+            raise KeyError(f"no program of {[p.extra['files'] for p in progs]} declares {k}")
+    for prog in progs:
+        for k, v in values.items():
+            if k in prog:
+                u = prog[k]
+                if isinstance(v, np.ndarray) and v.shape == (4, 4):
+                    u.write(v.T.astype("f4").tobytes())      # GL is column-major
+                else:
+                    u.value = v
+
+
+def bind(textures: dict):
+    """name -> texture: each on its UNIT."""
+    for k, tex in textures.items():
+        tex.use(UNIT[k])
 
 
 def camera_uniforms(scene: Scene) -> dict:
+    """The uniforms of shaders/camera.glsl."""
     cam = scene.camera
     r, u, b = cam.basis()
     return {"u_view": cam.view_matrix(), "u_proj": cam.projection_matrix(),
             "u_eye": tuple(cam.position), "u_cam_back": tuple(b), "u_cam_right": tuple(r),
-            "u_cam_up": tuple(u),
-            "u_inv_view_proj": np.linalg.inv(cam.projection_matrix() @ cam.view_matrix())}
+            "u_cam_up": tuple(u)}
 
 
-def px_scale(scene: Scene) -> float:
-    """Pixels per unit tangent in the output image, 0.5 * max(sx*w, sy*h)."""
+def inv_view_proj(scene: Scene) -> np.ndarray:
+    """NDC -> world, for the shaders that rebuild a pixel's ray (sky, impostor)."""
     cam = scene.camera
-    p = cam.projection_matrix()
-    w, h = cam.resolution
-    return 0.5 * max(p[0, 0] * w, p[1, 1] * h)
+    return np.linalg.inv(cam.projection_matrix() @ cam.view_matrix())
 
 
 def frustum_uniform(scene: Scene):
@@ -130,9 +171,8 @@ class OpaqueScene:
         self.depth = ctx.depth_texture(size)
         self.depth.compare_func = ""
         self.fbo = ctx.framebuffer([self.color], self.depth)
-        cu = camera_uniforms(scene)
-        set_uniforms(self.sky, cu)
-        set_uniforms(self.occ_prog, cu)
+        set_uniforms([self.sky, self.occ_prog], {**camera_uniforms(scene),
+                                                 "u_inv_view_proj": inv_view_proj(scene)})
 
     def draw(self):
         import moderngl
@@ -142,14 +182,12 @@ class OpaqueScene:
         self.fbo.clear(0, 0, 0, 1, depth=1.0)
         ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE | moderngl.BLEND)
         if self.env_tex is not None:
-            self.env_tex.use(0)
-            self.sky["u_env"].value = 0
+            bind({"env": self.env_tex})
         self.sky_vao.render(moderngl.TRIANGLES, vertices=3)
         ctx.enable(moderngl.DEPTH_TEST)
         ctx.depth_func = "<"
         for vao, tex, _, _ in self.meshes:
-            tex.use(0)
-            self.occ_prog["u_tex"].value = 0
+            bind({"tex": tex})
             vao.render(moderngl.TRIANGLES)
         ctx.disable(moderngl.DEPTH_TEST)
 

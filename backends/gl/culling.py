@@ -10,8 +10,7 @@ import math
 
 import numpy as np
 
-import shaders
-from . import program, set_uniforms
+from . import UNIT, bind, compute, program, set_uniforms
 
 MODES = ("none", "occlusion", "cascade", "occlusion-hiz")
 CMD_RESET = np.array([0, 1, 0, 0], np.uint32).tobytes()   # count, instances, first, base
@@ -35,16 +34,14 @@ class Culler:
                       "SMALL_PX": small_px > 0}
         stages = dict(vertex_shader="droplet_tess.vert", geometry_shader="cull.geom")
         uni = {**uniforms, "u_size": tuple(size), "u_small_px": float(small_px),
-               "u_opaque_depth": 1, "u_prev_depth": 2, "u_prev_id": 8, "u_hiz": 7,
                "u_hiz_levels": 1 + int(math.floor(math.log2(max(size)))),
                "u_inv_proj": np.linalg.inv(uniforms["u_proj"])}
         varyings = ["o_droplet", "o_id"]
         self.first = program(ctx, first_defs, varyings=varyings, **stages)
-        set_uniforms(self.first, uni)
         self.later = None
         if mode == "cascade":
             self.later = program(ctx, {"CASCADE": True}, varyings=varyings, **stages)
-            set_uniforms(self.later, uni)
+        set_uniforms([p for p in (self.first, self.later) if p is not None], uni)
         cap = max(n, 1) * STRIDE
         self.kept = [ctx.buffer(reserve=cap), ctx.buffer(reserve=cap)]
         self.cmds = []
@@ -55,7 +52,7 @@ class Culler:
             self.hiz.build_mipmaps()
             self.hiz.filter = (moderngl.NEAREST_MIPMAP_NEAREST, moderngl.NEAREST)
             self.levels = uni["u_hiz_levels"]
-            self.hiz_prog = ctx.compute_shader(shaders.source("hiz.comp"))
+            self.hiz_prog = compute(ctx, "hiz.comp")
 
     def _cmd(self, k):
         while len(self.cmds) <= k:
@@ -67,8 +64,8 @@ class Culler:
             return
         ctx = self.ctx
         w, h = self.size
-        self.opaque_depth.use(3)
-        self.hiz_prog["u_depth"].value = 3
+        bind({"opaque_depth": self.opaque_depth})
+        self.hiz_prog["u_depth"].value = UNIT["opaque_depth"]
         for lv in range(self.levels):
             lw, lh = max(1, w >> lv), max(1, h >> lv)
             self.hiz_prog["u_from_depth"].value = int(lv == 0)
@@ -83,9 +80,9 @@ class Culler:
         cmd.write(CMD_RESET)
         cmd.bind_to_storage_buffer(0)
         cmd.bind_to_storage_buffer(1)
-        self.opaque_depth.use(1)
+        bind({"opaque_depth": self.opaque_depth})
         if self.hiz is not None:
-            self.hiz.use(7)
+            bind({"hiz": self.hiz})
         self.first["u_limit_by_input"].value = 0
         vao_all(self.first).transform(self.kept[0], vertices=self.n)
         self.ctx.memory_barrier()
@@ -101,8 +98,7 @@ class Culler:
         cmd.write(CMD_RESET)
         cmd.bind_to_storage_buffer(0)
         self.cmds[k - 1].bind_to_storage_buffer(1)
-        prev_depth.use(2)
-        prev_id.use(8)
+        bind({"prev_depth": prev_depth, "prev_id": prev_id})
         self.later["u_limit_by_input"].value = 1
         vao_kept(self.later, src).transform(self.kept[dst], vertices=self.n)
         self.ctx.memory_barrier()

@@ -1,22 +1,45 @@
 """What every GL droplet backend shares: the opaque pass, one droplet draw per depth-peeling
 layer (Everitt, composited front to back with RGB transmittance), the culling passes, the
 resolve. A backend says how a droplet becomes fragments: `stages`, `draw_mode`, `defines`,
-`uniforms`; the shading library (shaders/droplet_shading.glsl) is the same for all."""
+`uniforms`; the shading library (shaders/droplet_shading.glsl) is the same for all.
+
+A frame runs the stages in order: opaque -> cull -> (draw layer -> compose)* -> resolve."""
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 
 from scenes import Scene
 from ..base import Backend, Frame, Option
-from . import (OpaqueScene, Timer, camera_uniforms, create_context, device_string,
-               egl_device_env, frustum_uniform, program, px_scale, read_rgba, set_uniforms)
+from . import (OpaqueScene, Timer, bind, camera_uniforms, compute, create_context,
+               device_string, egl_device_env, frustum_uniform, program, read_rgba,
+               set_uniforms)
 from .culling import FORMAT, MODES, Culler, droplet_records
+
+
+@dataclass
+class Layer:
+    """One depth-peeling layer's render target."""
+    fbo: object
+    color: object           # RGBA: radiance, alpha = droplet coverage
+    transmit: object        # RGB transmittance through the droplet
+    depth: object           # peeled against by the next layer
+    ids: object             # droplet index per texel (the cascade's previous-layer test)
+
+
+@dataclass
+class Accum:
+    """Front-to-back accumulation of the composed layers."""
+    fbo: object
+    color: object
+    transmit: object        # alpha: coverage so far
 
 
 class GLDropletBackend(Backend):
     stages: dict = {}
     draw_mode = "PATCHES"
-    common_options = {
+    options = {
         "peel_layers": Option(4, "depth-peeling layers K (stops early when a layer is empty)",
                               int, lo=1, hi=64),
         # the ground truth decides: 'opaque' matched it better (see the README)
@@ -36,10 +59,18 @@ class GLDropletBackend(Backend):
         "device": Option(-1, "EGL device index; -1 = the driver's default", int, lo=-1, hi=64),
     }
 
+    # -- what a backend says ----------------------------------------------------------------
     def defines(self, settings) -> dict:
         return {}
 
     def uniforms(self, scene, settings) -> dict:
+        return {}
+
+    def patch_batch(self, scene, settings) -> int:
+        """Droplets per draw call; unlimited unless a backend's draws must be split."""
+        return max(scene.count, 1)
+
+    def extra_counts(self) -> dict:
         return {}
 
     @classmethod
@@ -53,75 +84,85 @@ class GLDropletBackend(Backend):
         finally:
             ctx.release()
 
-    # -- set-up ---------------------------------------------------------------------------
+    # -- set-up -----------------------------------------------------------------------------
     def prepare(self, scene: Scene, settings: dict) -> None:
         self.scene, self.s = scene, settings
         dev = settings["device"] if settings["device"] >= 0 else egl_device_env()
-        self.ctx = ctx = create_context(dev)
-        self.device = device_string(ctx)
+        self.ctx = create_context(dev)
+        self.device = device_string(self.ctx)
         ss = settings["supersample"]
         w, h = scene.camera.resolution
         self.out_size, self.size = (w, h), (w * ss, h * ss)
-        self.opaque = OpaqueScene(ctx, scene, self.size)
+        self.opaque = OpaqueScene(self.ctx, scene, self.size)
+        self._compile(scene, settings)
+        self._allocate()
+        self._prepare_culling(scene, settings)
 
-        m, sun = scene.material, scene.sun
-        defs = {"HAS_ENV": self.opaque.has_env, "HAS_SUN": max(sun.irradiance) > 0,
-                "HAS_DIFFUSE": m.diffuse_weight > 0, "HAS_ABSORPTION": max(m.absorption) > 0,
-                "COMPOSITE_OPAQUE": settings["composite"] == "opaque",
-                "PATHS_FIRST": settings["refracted_paths"] == "first",
-                **self.defines(settings)}
-        self.defs = defs
-        self.progs = [program(ctx, {**defs, "PEEL": False}, **self.stages),
-                      program(ctx, {**defs, "PEEL": True}, **self.stages)]
-        uni = {**camera_uniforms(scene), "u_px_scale": px_scale(scene),
-               "u_frustum": frustum_uniform(scene), "u_ior": m.ior, "u_rough": m.roughness,
-               "u_sun_dir": tuple(np.asarray(sun.direction) / np.linalg.norm(sun.direction)),
-               "u_sun_E": sun.irradiance, "u_diffuse": m.diffuse_weight,
-               "u_chi": m.absorption, "u_env": 0, "u_opaque_depth": 1, "u_prev_depth": 2,
-               "u_size": self.size, **self.uniforms(scene, settings)}
+    def _compile(self, scene, settings):
+        """The droplet programs (layer 0, and later layers that peel), compose, resolve."""
+        ctx, m, sun = self.ctx, scene.material, scene.sun
+        self.defs = {"HAS_ENV": self.opaque.has_env, "HAS_SUN": max(sun.irradiance) > 0,
+                     "HAS_DIFFUSE": m.diffuse_weight > 0,
+                     "HAS_ABSORPTION": max(m.absorption) > 0,
+                     "COMPOSITE_OPAQUE": settings["composite"] == "opaque",
+                     "PATHS_FIRST": settings["refracted_paths"] == "first",
+                     **self.defines(settings)}
+        self.progs = [program(ctx, {**self.defs, "PEEL": False}, **self.stages),
+                      program(ctx, {**self.defs, "PEEL": True}, **self.stages)]
+        self.uni = {**camera_uniforms(scene), "u_frustum": frustum_uniform(scene), "u_ior": m.ior, "u_rough": m.roughness,
+                    "u_sun_dir": tuple(np.asarray(sun.direction) / np.linalg.norm(sun.direction)),
+                    "u_sun_E": sun.irradiance, "u_diffuse": m.diffuse_weight,
+                    "u_chi": m.absorption, **self.uniforms(scene, settings)}
+        set_uniforms(self.progs, self.uni)
+        self.compose = program(ctx, None, vertex_shader="fullscreen.vert",
+                               fragment_shader="compose.frag")
+        self.resolve = program(ctx, None, vertex_shader="fullscreen.vert",
+                               fragment_shader="resolve.frag")
+        self.compose_vao = ctx.vertex_array(self.compose, [])
+        self.resolve_vao = ctx.vertex_array(self.resolve, [])
         d = scene.droplets
         self.vbo = ctx.buffer(droplet_records(d.centers, d.radii))
         self._vaos = {}
-        for p in self.progs:
-            set_uniforms(p, uni)
+
+    def _allocate(self):
+        """Two peel layers and two accumulators (ping-pong), and the output target."""
+        ctx, size = self.ctx, self.size
+
+        def layer():
+            c, t = ctx.texture(size, 4, dtype="f4"), ctx.texture(size, 4, dtype="f4")
+            i, z = ctx.texture(size, 1, dtype="u4"), ctx.depth_texture(size)
+            z.compare_func = ""
+            return Layer(ctx.framebuffer([c, t, i], z), c, t, z, i)
+
+        def accum():
+            c, t = ctx.texture(size, 4, dtype="f4"), ctx.texture(size, 4, dtype="f4")
+            return Accum(ctx.framebuffer([c, t]), c, t)
+
+        self.layers = [layer(), layer()]
+        self.accs = [accum(), accum()]
+        self.out_tex = ctx.texture(self.out_size, 4, dtype="f4")
+        self.out_fbo = ctx.framebuffer([self.out_tex])
+
+    def _prepare_culling(self, scene, settings):
+        """The culler (if any), the draw batch, and the compute shader that splits a culled
+        draw into batches."""
+        ctx, ss = self.ctx, settings["supersample"]
         from scenes.visibility import surface_crossing
         # the case the paper's culling lets pop: counted where culling is on
         culls = settings["culling"] != "none"
         self.crossing = int(surface_crossing(scene).sum()) if scene.occluders and culls else 0
         self.culler = None
-        if settings["culling"] != "none" or settings["small_px"] > 0:
+        if culls or settings["small_px"] > 0:
             self.culler = Culler(ctx, settings["culling"], settings["small_px"] * ss,
                                  scene.count, self.size,
-                                 {**uni, "u_px_scale": px_scale(scene) * ss}, self.opaque.depth)
-
-        def layer():
-            c = ctx.texture(self.size, 4, dtype="f4")
-            t = ctx.texture(self.size, 4, dtype="f4")
-            i = ctx.texture(self.size, 1, dtype="u4")
-            z = ctx.depth_texture(self.size)
-            z.compare_func = ""
-            return ctx.framebuffer([c, t, i], z), c, t, z, i
-
-        self.layers = [layer(), layer()]
-        self.accs = []
-        for _ in range(2):
-            c = ctx.texture(self.size, 4, dtype="f4")
-            t = ctx.texture(self.size, 4, dtype="f4")
-            self.accs.append((ctx.framebuffer([c, t]), c, t))
-        self.compose = program(ctx, None, vertex_shader="fullscreen.vert",
-                                  fragment_shader="compose.frag")
-        self.compose_vao = ctx.vertex_array(self.compose, [])
-        self.resolve = program(ctx, None, vertex_shader="fullscreen.vert",
-                                  fragment_shader="resolve.frag")
-        self.resolve_vao = ctx.vertex_array(self.resolve, [])
-        self.out_tex = ctx.texture(self.out_size, 4, dtype="f4")
-        self.out_fbo = ctx.framebuffer([self.out_tex])
+                                 {**camera_uniforms(scene), "u_frustum": self.uni["u_frustum"],
+                                  "u_px_scale": scene.camera.px_scale * ss},
+                                 self.opaque.depth)
         ctx.patch_vertices = 1
         self.batch = self.patch_batch(scene, settings)
         self.split = None
         if self.culler is not None and self.batch < max(scene.count, 1):
-            import shaders
-            self.split = ctx.compute_shader(shaders.source("split.comp"))
+            self.split = compute(ctx, "split.comp")
             self.n_cmds = -(-scene.count // self.batch)
             self.split_cmds = ctx.buffer(reserve=20 * self.n_cmds)
             self.split["u_batch"].value = self.batch
@@ -135,101 +176,40 @@ class GLDropletBackend(Backend):
             self._vaos[key] = self.ctx.vertex_array(prog, [(src, *FORMAT)])
         return self._vaos[key]
 
-    # -- one frame ------------------------------------------------------------------------
+    # -- one frame --------------------------------------------------------------------------
     def render(self) -> Frame:
         with self.ctx:                   # current again, whatever context was made since
             return self._render()
 
     def _render(self) -> Frame:
-        import moderngl
-        ctx, s = self.ctx, self.s
-        n = self.scene.count
-        timer = Timer(ctx)
+        timer = Timer(self.ctx)
         self.opaque.draw()
         timer.lap("opaque")
-        cull = self.culler
-        passes = 0
-        if cull is not None:
-            cull.build_hiz()
-            if cull.hiz is not None:
-                timer.lap("hiz")
-            self.layers[0][0].use()          # transform feedback needs a framebuffer bound
-            draw = cull.first_pass(lambda p: self.vao(p))
-            passes = 1
-            timer.lap("cull_0")
-        prims, samples, used = [], [], 0
-        acc = 0
+        draw = self._cull_first(timer)
+        passes = int(draw is not None)
+        prims, samples, used, acc = [], [], 0, 0
         # an opaque droplet hides what is behind it: one layer is the whole image
-        layers = 1 if s["composite"] == "opaque" else s["peel_layers"]
+        layers = 1 if self.s["composite"] == "opaque" else self.s["peel_layers"]
         for k in range(layers):
-            fbo, col, tra, depth, _ = self.layers[k % 2]
-            fbo.use()
-            ctx.viewport = (0, 0, *self.size)
-            fbo.clear(0, 0, 0, 0, depth=1.0)
-            ctx.enable(moderngl.DEPTH_TEST)
-            ctx.depth_func = "<"
-            if self.opaque.env_tex is not None:
-                self.opaque.env_tex.use(0)
-            self.opaque.depth.use(1)
-            if k > 0:
-                self.layers[(k - 1) % 2][3].use(2)
-            prog = self.progs[min(k, 1)]
-            mode = getattr(moderngl, self.draw_mode)
-            if cull is not None and k > 0 and cull.later is not None:
-                prev = self.layers[(k - 1) % 2]
-                draw = cull.layer_pass(k, lambda p, b: self.vao(p, b), prev[3], prev[4])
+            if k > 0 and self.culler is not None and self.culler.later is not None:
+                draw = self._cull_layer(k, timer)
                 passes += 1
-                timer.lap(f"cull_{k}")
-                fbo.use()
-                ctx.enable(moderngl.DEPTH_TEST)
-                self.opaque.depth.use(1)
-                self.layers[(k - 1) % 2][3].use(2)
-            q = ctx.query(samples=True, primitives=True)
-            with q:
-                if cull is not None:
-                    buf, cmd = draw
-                    if self.split is None:
-                        self.vao(prog, buf).render_indirect(cmd, mode, count=1)
-                    else:
-                        cmd.bind_to_storage_buffer(0)
-                        self.split_cmds.bind_to_storage_buffer(1)
-                        self.split.run((self.n_cmds + 63) // 64)
-                        ctx.memory_barrier()
-                        self.vao(prog, buf).render_indirect(self.split_cmds, mode,
-                                                            count=self.n_cmds)
-                else:
-                    for first in range(0, n, self.batch):
-                        self.vao(prog).render(mode, vertices=min(self.batch, n - first),
-                                              first=first)
-            ctx.disable(moderngl.DEPTH_TEST)
-            prims.append(int(q.primitives))
-            samples.append(int(q.samples))
+            p, q = self._draw_layer(k, draw)
+            prims.append(p)
+            samples.append(q)
             timer.lap(f"peel_{k}")
-            if samples[-1] == 0 and k > 0:
+            if q == 0 and k > 0:
                 break
             used = k + 1
-            # compose this layer under the accumulated ones
-            dst, src = self.accs[(acc + 1) % 2], self.accs[acc % 2]
-            dst[0].use()
-            src[1].use(3), src[2].use(4), col.use(5), tra.use(6)
-            set_uniforms(self.compose, {"u_acc_color": 3, "u_acc_transmit": 4,
-                                           "u_layer_color": 5, "u_layer_transmit": 6,
-                                           "u_first": int(k == 0)})
-            self.compose_vao.render(moderngl.TRIANGLES, vertices=3)
+            self._compose(k, acc)
             acc += 1
             timer.lap("composite")
-            if samples[-1] == 0:
+            if q == 0:
                 break
-        final = self.accs[acc % 2]
-        self.out_fbo.use()
-        ctx.viewport = (0, 0, *self.out_size)
-        final[1].use(3), final[2].use(4), self.opaque.color.use(5)
-        set_uniforms(self.resolve, {"u_acc_color": 3, "u_acc_transmit": 4,
-                                       "u_opaque_color": 5, "u_ss": s["supersample"]})
-        self.resolve_vao.render(moderngl.TRIANGLES, vertices=3)
-        img, coverage = read_rgba(self.out_fbo, self.out_size)
+        img, coverage = self._resolve(self.accs[acc % 2])
         timer.lap("resolve")
-        counts = {"droplets": n, "primitives": int(sum(prims)),
+        cull = self.culler
+        counts = {"droplets": self.scene.count, "primitives": int(sum(prims)),
                   "culling_passes": cull.pass_counts(passes) if cull is not None else [],
                   "surface_crossing": self.crossing, **self.extra_counts(),
                   "primitives_layer0": prims[0] if prims else 0, "layers_used": used,
@@ -237,12 +217,85 @@ class GLDropletBackend(Backend):
         return Frame(img, timer.stages, counts, self.device, coverage=coverage,
                      extra={"defines": sorted(k for k, v in self.defs.items() if v)})
 
-    def patch_batch(self, scene, settings) -> int:
-        """Droplets per draw call; unlimited unless a backend's draws must be split."""
-        return max(scene.count, 1)
+    def _cull_first(self, timer):
+        """The culler's first pass over every droplet: (kept buffer, indirect command), or
+        None without a culler (draw every droplet)."""
+        cull = self.culler
+        if cull is None:
+            return None
+        cull.build_hiz()
+        if cull.hiz is not None:
+            timer.lap("hiz")
+        self.layers[0].fbo.use()          # transform feedback needs a framebuffer bound
+        draw = cull.first_pass(lambda p: self.vao(p))
+        timer.lap("cull_0")
+        return draw
 
-    def extra_counts(self) -> dict:
-        return {}
+    def _cull_layer(self, k, timer):
+        """The cascade: re-cull the previous layer's list against that layer."""
+        prev = self.layers[(k - 1) % 2]
+        draw = self.culler.layer_pass(k, lambda p, b: self.vao(p, b), prev.depth, prev.ids)
+        timer.lap(f"cull_{k}")
+        return draw
+
+    def _draw_layer(self, k, draw) -> tuple[int, int]:
+        """Peel layer k: the droplets behind layer k-1, nearest first. Returns (primitives,
+        samples) drawn."""
+        import moderngl
+        ctx, layer = self.ctx, self.layers[k % 2]
+        layer.fbo.use()
+        ctx.viewport = (0, 0, *self.size)
+        layer.fbo.clear(0, 0, 0, 0, depth=1.0)
+        ctx.enable(moderngl.DEPTH_TEST)
+        ctx.depth_func = "<"
+        bind({"opaque_depth": self.opaque.depth})
+        if self.opaque.env_tex is not None:
+            bind({"env": self.opaque.env_tex})
+        if k > 0:
+            bind({"prev_depth": self.layers[(k - 1) % 2].depth})
+        prog = self.progs[min(k, 1)]
+        mode = getattr(moderngl, self.draw_mode)
+        q = ctx.query(samples=True, primitives=True)
+        with q:
+            if draw is None:
+                n = self.scene.count
+                for first in range(0, n, self.batch):
+                    self.vao(prog).render(mode, vertices=min(self.batch, n - first),
+                                          first=first)
+            elif self.split is None:
+                buf, cmd = draw
+                self.vao(prog, buf).render_indirect(cmd, mode, count=1)
+            else:
+                buf, cmd = draw
+                cmd.bind_to_storage_buffer(0)
+                self.split_cmds.bind_to_storage_buffer(1)
+                self.split.run((self.n_cmds + 63) // 64)
+                ctx.memory_barrier()
+                self.vao(prog, buf).render_indirect(self.split_cmds, mode, count=self.n_cmds)
+        ctx.disable(moderngl.DEPTH_TEST)
+        return int(q.primitives), int(q.samples)
+
+    def _compose(self, k, acc):
+        """Layer k under the accumulated layers (ping-pong between the two accumulators)."""
+        import moderngl
+        dst, src, layer = self.accs[(acc + 1) % 2], self.accs[acc % 2], self.layers[k % 2]
+        dst.fbo.use()
+        bind({"acc_color": src.color, "acc_transmit": src.transmit,
+              "layer_color": layer.color, "layer_transmit": layer.transmit})
+        self.compose["u_first"].value = int(k == 0)
+        self.compose_vao.render(moderngl.TRIANGLES, vertices=3)
+
+    def _resolve(self, final: Accum):
+        """Droplets over the opaque scene, box-filtered to the output size: (image,
+        coverage)."""
+        import moderngl
+        self.out_fbo.use()
+        self.ctx.viewport = (0, 0, *self.out_size)
+        bind({"acc_color": final.color, "acc_transmit": final.transmit,
+              "opaque_color": self.opaque.color})
+        self.resolve["u_ss"].value = self.s["supersample"]
+        self.resolve_vao.render(moderngl.TRIANGLES, vertices=3)
+        return read_rgba(self.out_fbo, self.out_size)
 
     def close(self) -> None:
         ctx = getattr(self, "ctx", None)

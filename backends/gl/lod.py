@@ -11,8 +11,7 @@ def levels(scene, lod_px=0.5, max_level=64):
     """Tess level per droplet (0 = culled by the frustum test), and a mask of droplets whose
     level sits within rounding of a step (float32 on the GPU may land on either side)."""
     cam = scene.camera
-    v = cam.view_matrix()
-    c = scene.droplets.centers.astype(np.float64) @ v[:3, :3].T + v[:3, 3]
+    c = cam.to_view(scene.droplets.centers)
     R = scene.droplets.radii.astype(np.float64)
     z = -c[:, 2]
     ty = math.tan(math.radians(cam.fov_y_deg) / 2)
@@ -21,11 +20,8 @@ def levels(scene, lod_px=0.5, max_level=64):
     for sgn in (1, -1):
         out |= (sgn * c[:, 0] - tx * z) / math.sqrt(1 + tx * tx) > R
         out |= (sgn * c[:, 1] - ty * z) / math.sqrt(1 + ty * ty) > R
-    p = cam.projection_matrix()
-    w, h = cam.resolution
-    scale = 0.5 * max(p[0, 0] * w, p[1, 1] * h)
     d_eff = np.where(z > 0, z * z / np.linalg.norm(c, axis=1), 0.0)
-    x = lod_px * d_eff / (R * scale)
+    x = lod_px * d_eff / (R * cam.px_scale)
     a0 = 4 * np.arcsin(np.minimum(1.0, np.sqrt(0.5 * x)))
     with np.errstate(divide="ignore"):
         raw = 1 / np.tan(0.5 * a0)

@@ -59,7 +59,7 @@ def _bench(benchmark, backend, scene, settings):
 
 
 @pytest.mark.gl
-@pytest.mark.usefixtures("need_gl")
+@pytest.mark.gl
 @pytest.mark.parametrize("culling", ["none", "cascade"])
 @pytest.mark.parametrize("size", SIZES)
 @pytest.mark.parametrize("scene_name", ["tire-spray", "cloud"])
@@ -71,7 +71,7 @@ def test_gl(benchmark, backend, scene_name, size, culling):
 
 
 @pytest.mark.mitsuba
-@pytest.mark.usefixtures("need_mitsuba")
+@pytest.mark.mitsuba
 @pytest.mark.parametrize("size", SIZES[:2])
 def test_mitsuba(benchmark, size):
     scene = generate("tire-spray", size, 0, resolution=(320, 180))
