@@ -74,7 +74,6 @@ class DropletPath(mi.SamplingIntegrator):
         prev_si = dr.zeros(mi.SurfaceInteraction3f)
         prev_pdf = mi.Float(1.0)
         prev_delta = mi.Bool(True)
-        chi = self.chi
         while dr.hint(active, max_iterations=self.max_depth, label="dropletpath"):
             # isolated: a ray that has left a droplet meets nothing but the environment (it
             # cannot meet its own convex droplet again); inside, it meets its own surface
@@ -86,7 +85,7 @@ class DropletPath(mi.SamplingIntegrator):
             inside |= (depth == 0) & si.is_valid() & (dr.dot(si.n, ray.d) > 0)
             # the segment just travelled: exact transmittance inside a droplet (a ray
             # that leaves a droplet without a hit is a leak: it carries nothing)
-            tr = dr.select(si.is_valid(), dr.exp(-chi * dr.select(si.is_valid(), si.t, 0)),
+            tr = dr.select(si.is_valid(), dr.exp(-self.chi * dr.select(si.is_valid(), si.t, 0)),
                            0)
             beta = dr.select(inside, beta * tr, beta)
             bsdf = si.bsdf(ray)

@@ -1,5 +1,6 @@
-"""mitsuba: the ground truth. The same Scene, path traced with Mitsuba 3 (volpath), made
-comparable with the GL image as DESIGN.md asks: the same camera (vertical fov, box pixel
+"""mitsuba: the ground truth (role 'reference'). The same Scene, path traced with Mitsuba 3
+(the dropletpath integrator of backends/_dropletpath.py, or volpath), made comparable with
+the GL image as docs/design.md says: the same camera (vertical fov, box pixel
 filter, linear float32 RGB), occluders as unlit emitters with the very same mesh and texture,
 the same environment bake as a lat-long envmap with the sun painted in as a small disk of the
 scene's irradiance, droplets as rough dielectrics with an absorbing interior medium."""

@@ -93,7 +93,7 @@ def compare(base: dict, new: dict, threshold: float = 0.2, alpha: float = 0.01) 
     return rows
 
 
-def format_rows(rows, control_ratio=None) -> str:
+def format_rows(rows) -> str:
     lines = [f"{'benchmark':70s} {'base ms':>9} {'new ms':>9} {'ratio':>6} {'norm':>6} "
              f"{'p':>7}  verdict"]
     for r in rows:

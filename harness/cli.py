@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from scenes import InputError
+from .converge import DEFAULTS as CONVERGE
 
 RESULTS = Path("results")
 
@@ -51,9 +52,10 @@ SECONDS = _number(float, 0, 1e9, lo_open=True, what="a positive number of second
 FRACTION = _number(float, 0, 1, lo_open=True, what="in (0, 1), e.g. 0.98")
 
 
-def _scene_args(p):
-    p.add_argument("scene", help="preset name (tire-spray, rain, cloud, vof, "
-                   "hard-cases:CASE) or a .toml scene file")
+def _scene_args(p, default=None):
+    p.add_argument("scene", nargs="?" if default else None, default=default,
+                   help="preset name (tire-spray, rain, cloud, vof, hard-cases:CASE) or a "
+                   ".toml scene file" + (" (default: %(default)s)" if default else ""))
     p.add_argument("--particles", type=POSITIVE_INT, help="droplet count (presets, or a scene "
                    "file's generator)")
     p.add_argument("--seed", type=SEED, help="generator seed (presets, or a scene file's "
@@ -116,17 +118,17 @@ def cmd_scene_new(a):
 def cmd_render(a):
     from . import doctor, folders, render_job
     from backends.base import load_backend
-    cls = load_backend(a.backend)
-    ok, why = doctor.probe_backends([a.backend])[a.backend]
-    if not ok:
-        print(f"error: backend {a.backend} is not available here: {why}", file=sys.stderr)
-        return 3
     from scenes.io import freeze
+    cls = load_backend(a.backend)
     scene = _scene(a)
     settings = _settings(a.set)
     cls().settings(settings)                 # validate before any work
     out = Path(a.out)
     folders.writable(out, "--out")
+    ok, why = doctor.probe_backends([a.backend])[a.backend]
+    if not ok:
+        print(f"error: backend {a.backend} is not available here: {why}", file=sys.stderr)
+        return 3
     job = {"scene": str(freeze(scene, out).resolve()), "scene_id": scene.id,
            "backend": a.backend, "settings": settings, "out": str(out)}
     r = render_job.run(job)
@@ -195,20 +197,36 @@ def _cluster(a, wanted=True):
             client.close()
 
 
-def _progress(a):
+def _say(a, line):
+    """progress(item) printing line(item) to stderr, or None under --quiet / --json."""
     if a.quiet or a.json:
         return None
-    def say(backend, r):
-        if r["status"] != "ok":
-            text = f"{r['status']}: {r.get('reason', '')}"
-        elif r.get("cache_hit"):
-            text = "cache hit"
-        elif r.get("shards"):
-            text = f"{r['shards']} shards, {r['settings']['spp']} spp in {r['seconds']:.1f} s"
-        else:
-            text = f"{r['frame_ms']:.1f} ms/frame"
-        print(f"  {backend:12s} {text}", file=sys.stderr)
-    return say
+    return lambda *item: print(line(*item), file=sys.stderr)
+
+
+def _entry_progress(backend, r):
+    if r["status"] != "ok":
+        text = f"{r['status']}: {r.get('reason', '')}"
+    elif r.get("cache_hit"):
+        text = "cache hit"
+    elif r.get("shards"):
+        text = f"{r['shards']} shards, {r['settings']['spp']} spp in {r['seconds']:.1f} s"
+    else:
+        text = f"{r['frame_ms']:.1f} ms/frame"
+    return f"  {backend:12s} {text}"
+
+
+def _shards_progress(h):
+    return (f"  {h['spp']:6d} spp  {h['seconds']:7.1f} s  noise floor SSIM {_num(h['ssim'])} "
+            f"frame, {_num(h['ssim_droplets'])} droplets (mean {_num(h['ssim_droplets_mean'])}"
+            f", median-of-means {_num(h['ssim_droplets_mom'])})")
+
+
+def _knobs_progress(row):
+    return (f"  sun {row['sun_deg']:5g} deg  roughness {row['roughness']:5g}: floor "
+            f"{row['floor_mean']:.3f} mean / {row['floor_mom']:.3f} MoM; GL vs GT SSIM "
+            f"{row['gl_ssim_mom']:.3f}, mean radiance {100 * row['gl_mean_rel_diff']:+.1f} %"
+            f"  ({row['gt_seconds']:.0f} s)")
 
 
 def _machine_summary(scene):
@@ -244,8 +262,8 @@ def cmd_run(a):
         print(f"run {run_dir}: {scene.id}" + (" (resumed)" if old else ""), file=sys.stderr)
     with _cluster(a, wanted=bool(gt and gt.get("target"))) as client:
         point = runs.run_point(runs.scene_ref(run_dir, scene), settings, run_dir, gt,
-                               a.timeout, _progress(a), client, config=config, old=old,
-                               ablation=not a.no_ablation)
+                               a.timeout, _say(a, _entry_progress), client, config=config,
+                               old=old, ablation=not a.no_ablation)
     point["dir"] = "."
     for n, why in unavailable.items():
         point["entries"][n] = {"status": "unavailable", "reason": why, "backend": n}
@@ -416,16 +434,10 @@ def cmd_gt(a):
     results = folders.writable(Path(a.results))
     out = results / (folders.check_name(a.name) if a.name else f"gt-{folders.slug(scene.id)}")
     spec = {"scene": str(freeze(scene, out).resolve()), "scene_id": scene.id}
-
-    def progress(h):
-        if not (a.quiet or a.json):
-            print(f"  {h['spp']:6d} spp  {h['seconds']:7.1f} s  noise floor SSIM "
-                  f"{_num(h['ssim'])} frame, {_num(h['ssim_droplets'])} droplets (mean "
-                  f"{_num(h['ssim_droplets_mean'])}, median-of-means "
-                  f"{_num(h['ssim_droplets_mom'])})", file=sys.stderr)
     with _cluster(a) as client:
         r = converge.converge(spec, gt, out / "shards", a.target, a.shard_spp, a.max_spp,
-                              a.time_budget, a.estimator, client, progress=progress,
+                              a.time_budget, a.estimator, client,
+                              progress=_say(a, _shards_progress),
                               resources=resources)
     output.write_npy(out / "mean.npy", r["mean"].astype(np.float32))
     output.write_npy(out / "variance.npy", r["variance"].astype(np.float32))
@@ -473,15 +485,8 @@ def cmd_knobs(a):
     results = folders.writable(Path(a.results))
     out = results / (folders.check_name(a.name) if a.name else
                      f"knobs-{folders.slug(scene.id)}")
-
-    def progress(row):
-        if not (a.quiet or a.json):
-            print(f"  sun {row['sun_deg']:5g} deg  roughness {row['roughness']:5g}: floor "
-                  f"{row['floor_mean']:.3f} mean / {row['floor_mom']:.3f} MoM; GL vs GT SSIM "
-                  f"{row['gl_ssim_mom']:.3f}, mean radiance {100 * row['gl_mean_rel_diff']:+.1f} "
-                  f"%  ({row['gt_seconds']:.0f} s)", file=sys.stderr)
     with _cluster(a) as client:
-        rows = knobs.measure(scene, suns, roughs, out / "points", progress,
+        rows = knobs.measure(scene, suns, roughs, out / "points", _say(a, _knobs_progress),
                              resources=resources, shards=a.shards,
                              shard_spp=a.shard_spp, gt=_settings(a.gt_set), client=client)
     knobs.write(rows, out, scene)
@@ -525,6 +530,8 @@ def cmd_report(a):
     return 0
 
 
+# --- the parser: each shared option group declared once, each default in one place ------
+
 def _cluster_args(x, what):
     x.add_argument("--workers", type=POSITIVE_INT, help=f"dask LocalCluster workers: {what}")
     x.add_argument("--scheduler", help="an existing dask scheduler, tcp://HOST:PORT")
@@ -538,30 +545,38 @@ def _output_args(x):
     x.add_argument("--name", help="folder name under --results (default: from the scene)")
 
 
+def _converge_args(x, prefix, target=CONVERGE["target"]):
+    """The converging GT's options: `gt` names them --target ..., `run` --gt-target ...
+    (where no target means a fixed-spp GT)."""
+    x.add_argument(f"--{prefix}target", type=FRACTION, default=target,
+                   help="render the ground truth in shards until its droplet-region noise "
+                   f"floor SSIM (two halves of the shards) reaches this, e.g. "
+                   f"{CONVERGE['target']}")
+    x.add_argument(f"--{prefix}estimator", choices=("mean", "mom"),
+                   default=CONVERGE["estimator"],
+                   help="plain mean, or median-of-means (biased, firefly-robust)")
+    x.add_argument(f"--{prefix}max-spp", type=POSITIVE_INT, default=CONVERGE["max_spp"])
+    x.add_argument(f"--{prefix}time-budget", type=SECONDS, default=CONVERGE["time_budget_s"],
+                   help="seconds")
+
+
+def _gt_set_arg(x):
+    x.add_argument("--gt-set", action="append", metavar="KEY=VALUE",
+                   help="other ground-truth (reference backend) settings")
+
+
 def _run_args(x):
-    x.add_argument("scene", nargs="?", default="tire-spray",
-                   help="preset (tire-spray, rain, cloud, vof, hard-cases:CASE) or a .toml "
-                   "scene file (default: %(default)s)")
-    x.add_argument("--particles", type=POSITIVE_INT, help="droplet count")
-    x.add_argument("--seed", type=SEED, help="generator seed")
-    x.add_argument("--resolution", help="WIDTHxHEIGHT")
+    _scene_args(x, default="tire-spray")
     x.add_argument("--backend", action="append",
                    help="backend to run (repeatable; default: every available one)")
     x.add_argument("--set", action="append", metavar="[BACKEND.]KEY=VALUE",
                    help="backend setting; unscoped keys go to every backend that has them")
     x.add_argument("--gt-spp", type=POSITIVE_INT, default=64, help="ground-truth samples per "
                    "pixel (with --gt-target: per shard)")
-    x.add_argument("--gt-target", type=FRACTION, help="render the ground truth in shards "
-                   "until its droplet-region noise floor SSIM reaches this (e.g. 0.98)")
-    x.add_argument("--gt-estimator", choices=("mean", "mom"), default="mean",
-                   help="with --gt-target: plain mean or median-of-means")
-    x.add_argument("--gt-max-spp", type=POSITIVE_INT, default=4096, help="with --gt-target")
-    x.add_argument("--gt-time-budget", type=SECONDS, default=3600,
-                   help="with --gt-target: seconds")
+    _converge_args(x, "gt-", target=None)
     _cluster_args(x, "GT shards (run) or whole points (sweep) run on them; concurrent renders "
                   "share the machine, so their timings are not comparable")
-    x.add_argument("--gt-set", action="append", metavar="KEY=VALUE",
-                   help="other ground-truth (mitsuba) settings")
+    _gt_set_arg(x)
     x.add_argument("--no-gt", action="store_true", help="skip the ground truth")
     x.add_argument("--no-ablation", action="store_true", help="skip the error split's "
                    "references (two ablation GTs and gl-impostor at supersample 8)")
@@ -570,16 +585,7 @@ def _run_args(x):
                    help="seconds per backend render before it counts as failed")
 
 
-def build_parser():
-    p = Parser(prog="dropbench", description="Benchmark and correctness harness for "
-               "real-time droplet rendering.")
-    p.add_argument("--json", action="store_true", help="machine-readable output")
-    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
-    sub = p.add_subparsers(dest="cmd", required=True, parser_class=Parser)
-
-    d = sub.add_parser("doctor", help="what this machine offers, what is missing")
-    d.set_defaults(fn=cmd_doctor)
-
+def _add_scene(sub):
     sc = sub.add_parser("scene", help="scene files")
     scs = sc.add_subparsers(dest="scene_cmd", required=True, parser_class=Parser)
     n = scs.add_parser("new", help="write a scene as FILE.toml + FILE.npz")
@@ -587,6 +593,8 @@ def build_parser():
     n.add_argument("--out", required=True, help="FILE.toml")
     n.set_defaults(fn=cmd_scene_new)
 
+
+def _add_render(sub):
     r = sub.add_parser("render", help="render one scene with one backend")
     _scene_args(r)
     r.add_argument("--backend", required=True)
@@ -594,18 +602,21 @@ def build_parser():
     r.add_argument("--out", required=True, help="output folder")
     r.set_defaults(fn=cmd_render)
 
+
+def _add_runs(sub):
     for cmd, helptext in (("run", "one scene: the backends, the ground truth, a report"),
                           ("demo", "the main job: 'run' on the default scene (tire-spray)")):
         m = sub.add_parser(cmd, help=helptext)
         _run_args(m)
         m.set_defaults(fn=cmd_run)
-
     sw = sub.add_parser("sweep", help="the cartesian product of --grid values, resumable")
     _run_args(sw)
     sw.add_argument("--grid", action="append", metavar="KEY=V1,V2,...",
                     help="particles, seed, resolution or a backend setting")
     sw.set_defaults(fn=cmd_sweep)
 
+
+def _add_numerics(sub):
     nu = sub.add_parser("numerics", help="accuracy of the shading library's GLSL solver on "
                         "this GL device against float64")
     nus = nu.add_subparsers(dest="numerics_cmd", parser_class=Parser)
@@ -614,6 +625,8 @@ def build_parser():
     so.add_argument("--output", required=True, help="CSV to write")
     nu.set_defaults(fn=cmd_numerics)
 
+
+def _add_bench(sub):
     bp = sub.add_parser("bench", help="regression benchmarks against this device's baseline")
     bp.add_argument("--save-baseline", action="store_true", help="make this run the baseline")
     bp.add_argument("--compare", action="store_true", help="compare with the baseline; exit "
@@ -628,47 +641,62 @@ def build_parser():
     bp.add_argument("--results", default="results/bench")
     bp.set_defaults(fn=cmd_bench)
 
+
+def _shard_args(x, shard_spp):
+    """What every command that renders GT shards takes (gt, knobs)."""
+    x.add_argument("--shard-spp", type=POSITIVE_INT, default=shard_spp)
+    _cluster_args(x, "shards run on them (default: none, one after another here)")
+    _gt_set_arg(x)
+    _output_args(x)
+
+
+def _add_gt(sub):
     g = sub.add_parser("gt", help="a ground truth rendered in shards until it converges")
     _scene_args(g)
-    g.add_argument("--target", type=FRACTION, default=0.98, help="droplet-region noise-floor "
-                   "SSIM to reach (between the estimates of two halves of the shards)")
-    g.add_argument("--estimator", choices=("mean", "mom"), default="mean",
-                   help="plain mean, or median-of-means (biased, firefly-robust)")
-    g.add_argument("--shard-spp", type=POSITIVE_INT, default=16)
-    g.add_argument("--max-spp", type=POSITIVE_INT, default=4096)
-    g.add_argument("--time-budget", type=SECONDS, default=3600, help="seconds")
-    _cluster_args(g, "shards run on them (default: none, one after another here)")
-    g.add_argument("--gt-set", action="append", metavar="KEY=VALUE")
-    _output_args(g)
+    _converge_args(g, "")
+    _shard_args(g, CONVERGE["shard_spp"])
     g.set_defaults(fn=cmd_gt)
 
+
+def _add_knobs(sub):
+    from .knobs import DEFAULTS as KNOBS
     k = sub.add_parser("knobs", help="GT variance against GL-model mismatch over sun radius "
                        "x droplet roughness")
     _scene_args(k)
     k.add_argument("--sun", default="0.25,0.5,1,2", help="sun angular radii, degrees")
     k.add_argument("--roughness", default="0.005,0.01,0.02,0.05,0.1,0.2", help="GGX alphas")
     k.add_argument("--shards", type=_number(int, 6, 1 << 16, what="at least 6 (three groups "
-                   "of two halves for the median-of-means floor)"), default=12)
-    k.add_argument("--shard-spp", type=POSITIVE_INT, default=32)
-    _cluster_args(k, "shards run on them")
-    k.add_argument("--gt-set", action="append", metavar="KEY=VALUE")
-    _output_args(k)
+                   "of two halves for the median-of-means floor)"), default=KNOBS["shards"])
+    _shard_args(k, KNOBS["shard_spp"])
     k.set_defaults(fn=cmd_knobs)
 
+
+def _add_results(sub):
     c = sub.add_parser("compare", help="two images (.npy/.png) or two result folders")
     c.add_argument("a")
     c.add_argument("b")
     c.set_defaults(fn=cmd_compare)
-
     sp = sub.add_parser("score", help="score any renderer's image against a run's ground "
                         "truth with every droplet metric")
     sp.add_argument("run", help="a run folder (summary.json) or a sweep point folder")
     sp.add_argument("image", help="linear .npy or .exr (H x W x 3), or an sRGB .png")
     sp.set_defaults(fn=cmd_score)
-
     rp = sub.add_parser("report", help="(re)build the HTML report of a run or sweep folder")
     rp.add_argument("run")
     rp.set_defaults(fn=cmd_report)
+
+
+def build_parser():
+    p = Parser(prog="dropbench", description="Benchmark and correctness harness for "
+               "real-time droplet rendering.")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    sub = p.add_subparsers(dest="cmd", required=True, parser_class=Parser)
+    sub.add_parser("doctor", help="what this machine offers, what is missing").set_defaults(
+        fn=cmd_doctor)
+    for add in (_add_scene, _add_render, _add_runs, _add_numerics, _add_bench, _add_gt,
+                _add_knobs, _add_results):
+        add(sub)
     return p
 
 

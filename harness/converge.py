@@ -157,9 +157,16 @@ def z_test(m1, v1, m2, v2, alpha=0.01, dof=None) -> dict:
             "failed_pixels": int((np.abs(z) > z_crit).any(axis=-1).sum())}
 
 
-def converge(scene_spec, gt: dict, out_root: Path, target=0.98, shard_spp=16, max_spp=4096,
-             time_budget_s=3600.0, estimator="mean", client=None, first_round=None,
-             progress=None, timeout_s=3600, base_seed=1000, resources=None):
+# the converging GT's defaults (the CLI's --target / --gt-target ... read them from here)
+DEFAULTS = {"target": 0.98, "shard_spp": 16, "max_spp": 4096, "time_budget_s": 3600.0,
+            "estimator": "mean"}
+
+
+def converge(scene_spec, gt: dict, out_root: Path, target=DEFAULTS["target"],
+             shard_spp=DEFAULTS["shard_spp"], max_spp=DEFAULTS["max_spp"],
+             time_budget_s=DEFAULTS["time_budget_s"], estimator=DEFAULTS["estimator"],
+             client=None, first_round=None, progress=None, timeout_s=3600, base_seed=1000,
+             resources=None):
     """Add shards (in rounds that double the samples) until the droplet-region noise floor
     of `estimator` reaches `target`, or max_spp / time_budget_s runs out. A round is cut to
     what the time left allows at the rate measured so far, so the budget holds."""

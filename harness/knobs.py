@@ -35,11 +35,14 @@ def _region_mean(img, mask):
     return float(img[mask].mean())
 
 
-def measure_point(scene, out: Path, shards=12, shard_spp=32, gt=None, gl="gl-tess",
-                  client=None, timeout_s=3600, resources=None) -> dict:
+DEFAULTS = {"shards": 12, "shard_spp": 32}
+
+
+def measure_point(scene, out: Path, shards=DEFAULTS["shards"], shard_spp=DEFAULTS["shard_spp"],
+                  gt=None, gl="gl-tess", client=None, timeout_s=3600, resources=None) -> dict:
     out = Path(out)
     spec = {"scene": str(scene_io.freeze(scene, out).resolve()), "scene_id": scene.id}
-    gt = {"max_depth": 32, **(gt or {})}
+    gt = dict(gt or {})
     t0 = time.perf_counter()
     jobs = [converge.shard_job(spec, gt, 1000 + i, shard_spp, out / "gt", coverage=i == 0)
             for i in range(shards)]

@@ -22,11 +22,9 @@ def _data_uri(png: bytes) -> str:
     return "data:image/png;base64," + base64.b64encode(png).decode()
 
 
-def _png(arr: np.ndarray) -> bytes:
-    from PIL import Image
-    buf = io.BytesIO()
-    Image.fromarray((np.clip(arr, 0, 1) * 255 + 0.5).astype(np.uint8)).save(buf, format="PNG")
-    return buf.getvalue()
+def _image_tag(img: np.ndarray, alt: str) -> str:
+    """A linear image, tone-mapped, as an inline <img>."""
+    return _img_tag(output.png_bytes(tonemap(img)), alt)
 
 
 def _img_tag(png: bytes, alt: str) -> str:
@@ -36,7 +34,7 @@ def _img_tag(png: bytes, alt: str) -> str:
 def _ssim_map_png(smap: np.ndarray) -> bytes:
     from matplotlib import colormaps
     rgb = colormaps["magma"](np.clip(1 - smap, 0, 1) ** 0.5)[..., :3]   # bright = large error
-    return _png(rgb)
+    return output.png_bytes(rgb)
 
 
 def _f(x, spec=".4f"):
@@ -346,7 +344,7 @@ def _images(point, base: Path) -> str:
     gts = [g for g in point.get("gt_entries", []) if g["status"] == "ok"]
     if gts:
         img = np.load(pdir / gts[0]["dir"] / "image.npy")
-        figs.append(f"<figure>{_img_tag(_png(tonemap(img)), 'ground truth')}<figcaption>"
+        figs.append(f"<figure>{_image_tag(img, 'ground truth')}<figcaption>"
                     f"<b>ground truth</b> ({E(gts[0].get('device', ''))}, "
                     f"spp {gts[0]['settings'].get('spp')}"
                     f"{', %d shards' % gts[0]['shards'] if gts[0].get('shards') else ''}"
@@ -357,7 +355,7 @@ def _images(point, base: Path) -> str:
         d = pdir / e["dir"]
         img = np.load(d / "image.npy")
         stages = ", ".join(f"{k} {v:.1f}" for k, v in e.get("stages_ms", {}).items())
-        figs.append(f"<figure>{_img_tag(_png(tonemap(img)), name)}<figcaption><b>{E(name)}"
+        figs.append(f"<figure>{_image_tag(img, name)}<figcaption><b>{E(name)}"
                     f"</b> &mdash; stage medians (ms): {E(stages)}</figcaption></figure>")
         if (d / "ssim_map.npy").exists():
             m = e.get("metrics", {})

@@ -15,9 +15,10 @@ import numpy as np
 from backends.base import check_names, reference_name, registry
 from scenes import InputError, io as scene_io
 from scenes.model import MAX_DROPLETS, check_int
-from . import droplet_metrics, evaluate, folders, isolate, metrics, output
+from . import converge, droplet_metrics, evaluate, folders, isolate, metrics, output
 
-GT_TARGET = 0.98     # droplet-region noise-floor SSIM a reference must reach to count as converged
+# droplet-region noise-floor SSIM a reference must reach to count as converged
+GT_TARGET = converge.DEFAULTS["target"]
 SCENE_KEYS = ("particles", "seed", "resolution")
 
 
@@ -201,11 +202,10 @@ def converging_gt(ref, gt: dict, point_dir: Path, timeout_s, progress=None, clie
     """The GT as shards until its noise floor reaches gt['target'] (harness.converge); the
     estimate (mean or median-of-means) is written as an ordinary GT entry, 'gt'. Returns
     ([entry], the convergence record, the floor between the shards' halves)."""
-    from . import converge
     mi = {k: v for k, v in gt.items() if k not in CONVERGE_KEYS}
     r = converge.converge(ref, mi, Path(point_dir) / "gt-shards", gt["target"],
-                          gt.get("shard_spp", 16), gt.get("max_spp", 4096),
-                          gt.get("time_budget_s", 3600.0), gt.get("estimator", "mean"),
+                          *(gt.get(k, converge.DEFAULTS[k])
+                            for k in ("shard_spp", "max_spp", "time_budget_s", "estimator")),
                           client=client, timeout_s=timeout_s, resources=gt.get("resources"))
     d = Path(point_dir) / "gt"
     bias = mom_bias(r)

@@ -13,8 +13,9 @@ from pathlib import Path
 import numpy as np
 import tomli_w
 
+from . import atomic
 from .errors import InputError
-from .generators import GENERATORS, generate
+from .generators import generate
 from .model import (OCCLUDER_TYPES, Camera, Droplets, Environment, Material, Scene,
                     Sun, _short, check_resolution)
 
@@ -184,16 +185,6 @@ def to_dict(scene: Scene, npz_name: str) -> dict:
     return doc
 
 
-def _atomic_write(path: Path, write):
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-
-
 def save(scene: Scene, toml_path, npz_name: str | None = None) -> tuple[Path, Path]:
     """Write FILE.toml and its droplets (FILE.npz, or npz_name) beside it, atomically."""
     toml_path = Path(toml_path)
@@ -205,13 +196,10 @@ def save(scene: Scene, toml_path, npz_name: str | None = None) -> tuple[Path, Pa
         raise InputError("--out", f"cannot create {toml_path.parent}: {e.strerror}") from None
     npz_path = toml_path.with_name(npz_name) if npz_name else toml_path.with_suffix(".npz")
 
-    def write_npz(tmp):
-        with open(tmp, "wb") as f:
-            np.savez(f, centers=scene.droplets.centers, radii=scene.droplets.radii)
-
-    _atomic_write(npz_path, write_npz)
+    atomic.write(npz_path, lambda f: np.savez(f, centers=scene.droplets.centers,
+                                               radii=scene.droplets.radii))
     text = tomli_w.dumps(to_dict(scene, npz_path.name))
-    _atomic_write(toml_path, lambda tmp: tmp.write_text(text))
+    atomic.write(toml_path, lambda f: f.write(text), "w")
     return toml_path, npz_path
 
 
@@ -281,7 +269,4 @@ def scene_from_arg(arg: str, particles=None, seed=None, resolution=None) -> Scen
         return scene
     name, _, case = arg.partition(":")
     params = {"case": case} if case else None
-    if name not in GENERATORS:
-        raise InputError("scene", f"unknown preset {arg!r}; choose one of "
-                         f"{', '.join(GENERATORS)} or give a .toml scene file")
     return generate(name, particles, 0 if seed is None else seed, resolution, params)

@@ -82,12 +82,6 @@ def cylinder_mesh(center, axis, radius, length, segments):
     return _merge(parts)
 
 
-def face_normals(positions, faces):
-    p = positions.astype(np.float64)
-    n = np.cross(p[faces[:, 1]] - p[faces[:, 0]], p[faces[:, 2]] - p[faces[:, 0]])
-    return n / np.linalg.norm(n, axis=1, keepdims=True)
-
-
 def ray_mesh_t(origins, dirs, positions, faces, chunk=2048):
     """Nearest hit distance along each ray (Moller-Trumbore, float64, both sides); inf on miss."""
     o = np.atleast_2d(np.asarray(origins, np.float64))

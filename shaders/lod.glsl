@@ -1,5 +1,5 @@
 // Level of detail (paper 2.1.1) and the front-cap mapping (2.1.2), with the corrections of
-// DESIGN.md: ceil not floor, 4 asin(sqrt(x/2)) for 2 acos(1 - x), d <= 0 handled.
+// docs/design.md: ceil not floor, 4 asin(sqrt(x/2)) for 2 acos(1 - x), d <= 0 handled.
 #ifndef PI
 #define PI 3.14159265358979
 #endif

@@ -51,7 +51,7 @@ def ggx_spec(m, l, o, a):
 
 
 class Model:
-    """The paper's shading model (DESIGN.md, shaders/droplet_shading.glsl) in float64."""
+    """The paper's shading model (docs/design.md, shaders/droplet_shading.glsl) in float64."""
 
     def __init__(self, scene, composite="transmit", paths="all"):
         m, sun = scene.material, scene.sun

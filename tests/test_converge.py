@@ -44,8 +44,9 @@ def test_convergence_stops_at_the_target(tmp_path):
     r = cv.converge(grazing(tmp_path), GT, tmp_path, target=0.9, shard_spp=4, max_spp=1024,
                     first_round=2)
     assert r["converged"] and r["floor"]["ssim_droplets"] >= 0.9
-    if len(r["history"]) > 1:                                    # not far past it: the round
-        assert r["history"][-2]["ssim_droplets"] < 0.9           # before was still below
+    # it took rounds (8 spp: floor 0.81 here), and stopped at the first one past the target
+    assert len(r["history"]) >= 2 and r["history"][0]["ssim_droplets"] < 0.9
+    assert r["history"][-2]["ssim_droplets"] < 0.9
     r2 = cv.converge(grazing(tmp_path), GT, tmp_path / "b", target=0.99999, shard_spp=4,
                      max_spp=16, first_round=2)
     assert not r2["converged"] and r2["spp"] == 16               # budget ran out: said so

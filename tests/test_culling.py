@@ -7,10 +7,9 @@ from backends.gl_tess import GLTessBackend
 from scenes.generators import generate
 from scenes.shapes import ray_mesh_t
 from scenes.visibility import surface_crossing
-from tests.gl_helpers import render
+from tests.gl_helpers import CULLING_MODES as MODES, render
 
 pytestmark = pytest.mark.gl
-MODES = ("occlusion", "cascade", "occlusion-hiz")
 
 
 @pytest.mark.parametrize("name", ["tire-spray", "rain"])

@@ -63,6 +63,7 @@ def check_report(path: Path, base: Path, expect_images=True):
     return text
 
 
+@pytest.mark.gl
 @pytest.mark.mitsuba
 def test_run_writes_results_and_a_readable_report(tmp_path):
     p = run_cli("run", "hard-cases:grazing-sun", *TINY, "--gt-spp", "8", "--results", tmp_path,
@@ -88,6 +89,7 @@ def test_run_writes_results_and_a_readable_report(tmp_path):
     assert run_cli("report", d).returncode == 0 and (d / "report.html").exists()
 
 
+@pytest.mark.gl
 def test_sweep_survives_a_crashing_backend(tmp_path):
     env = dict(os.environ, DROPBENCH_FAULT="gl-tess:abort")
     p = subprocess.run([sys.executable, "-m", "harness.cli", "--quiet", "sweep", "tire-spray",
@@ -105,6 +107,7 @@ def test_sweep_survives_a_crashing_backend(tmp_path):
     assert "SIGABRT" in text
 
 
+@pytest.mark.gl
 def test_sweep_grid_runs_and_resumes_after_interrupt(tmp_path):
     args = [sys.executable, "-m", "harness.cli", "--quiet", "sweep", "tire-spray",
             "--resolution", "96x54", "--no-gt", "--backend", "gl-tess", "--grid", "particles=200,400",
@@ -143,6 +146,7 @@ def test_atomic_writes_keep_the_old_file(tmp_path):
     assert np.array_equal(np.load(tmp_path / "x.npy"), np.arange(3))
 
 
+@pytest.mark.gl
 def test_compare_images_and_runs(tmp_path):
     a, b = tmp_path / "a", tmp_path / "b"
     for d, lod in ((a, "0.25"), (b, "8")):
@@ -159,6 +163,7 @@ def test_compare_images_and_runs(tmp_path):
     assert p.returncode == 2 and p.stderr.startswith("error: compare:")
 
 
+@pytest.mark.gl
 def test_bad_settings_fail_before_rendering(tmp_path):
     p = run_cli("sweep", "cloud", *TINY, "--no-gt", "--grid", "lod_px=0.5,banana",
                 "--results", tmp_path)
@@ -168,6 +173,7 @@ def test_bad_settings_fail_before_rendering(tmp_path):
     assert not list(tmp_path.rglob("*.npy"))
 
 
+@pytest.mark.gl
 def test_report_renders_in_headless_chromium(tmp_path):
     # `./dropbench test` installs Chromium; in CI its absence is a failed set-up, not a skip
     if not Path("/usr/bin/chromium").exists():

@@ -5,33 +5,11 @@ import pytest
 
 from scenes import Camera, Droplets, Environment, Material, Scene, Sun
 from scenes.generators import HARD_CASES, generate
-from tests.gl_helpers import lod_levels, render, single
+from backends.gl.lod import levels
+from tests.gl_helpers import render, silhouette_distance_px, single
 from tests import reference_model as ref
 
 pytestmark = pytest.mark.gl
-
-
-def silhouette_distance_px(scene, k=0):
-    """Signed distance (px, > 0 outside) of each pixel centre to the exact perspective
-    silhouette of droplet k: angular distance over its local pixel gradient."""
-    cam = scene.camera
-    w, h = cam.resolution
-    C = scene.droplets.centers[k].astype(np.float64)
-    R = float(scene.droplets.radii[k])
-    eye = np.asarray(cam.position, np.float64)
-    D = np.linalg.norm(C - eye)
-    axis = (C - eye) / D
-    rho = np.arcsin(R / D)
-
-    def f(px, py):
-        d = cam.pixel_rays(px, py)
-        return np.arccos(np.clip(d @ axis, -1, 1)) - rho
-
-    py, px = np.mgrid[0:h, 0:w] + 0.5
-    e = 0.25
-    gx = (f(px + e, py) - f(px - e, py)) / (2 * e)
-    gy = (f(px, py + e) - f(px, py - e)) / (2 * e)
-    return f(px, py) / np.hypot(gx, gy)
 
 
 def silhouette_error(scene, **settings):
@@ -69,7 +47,7 @@ def test_paper_orientation_error_measured(record_property):
 def test_primitive_count_matches_lod_formula():
     scene = generate("cloud", 3000, seed=4, resolution=(320, 180))
     for lod_px in (0.25, 0.5, 2.0):
-        L, ambiguous = lod_levels(scene, lod_px)
+        L, ambiguous = levels(scene, lod_px)
         fr = render(scene, lod_px=lod_px, peel_layers=1)
         lo = int((2 * L ** 2).sum() - (2 * L[ambiguous] ** 2).sum()
                  + (2 * np.maximum(L[ambiguous] - 1, 0) ** 2).sum())
@@ -85,7 +63,7 @@ def test_detail_monotone_in_distance():
     for z in (0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0):
         cam = Camera(position=(0, 0, z), target=(0, 0, 0), resolution=(320, 180), far=100)
         scene = Scene("d", cam, Droplets([[0, 0, 0]], [0.1]))
-        L, _ = lod_levels(scene)
+        L, _ = levels(scene)
         fr = render(scene, peel_layers=1)
         assert fr.counts["primitives_layer0"] == 2 * int(L[0]) ** 2
         counts.append(fr.counts["primitives_layer0"])

@@ -5,8 +5,7 @@ import pytest
 from backends.gl_impostor import GLImpostorBackend
 from harness.metrics import droplet_mask, ssim
 from scenes.generators import HARD_CASES, generate
-from tests.gl_helpers import render, single
-from tests.test_gl_tess import silhouette_distance_px
+from tests.gl_helpers import CULLING_MODES, render, silhouette_distance_px, single
 
 pytestmark = pytest.mark.gl
 
@@ -40,7 +39,7 @@ def test_same_depth_peeling_and_culling():
     scene = generate("tire-spray", 5000, 1, resolution=(320, 180))
     base = render(scene, backend=GLImpostorBackend, composite="transmit", peel_layers=4)
     assert base.counts["layers_used"] >= 2
-    for mode in ("occlusion", "cascade", "occlusion-hiz"):
+    for mode in CULLING_MODES:
         fr = render(scene, backend=GLImpostorBackend, composite="transmit", peel_layers=4,
                     culling=mode)
         assert np.abs(fr.image - base.image).max() <= 1e-6, mode

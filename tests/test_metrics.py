@@ -37,8 +37,8 @@ def test_data_range_is_fixed(img):
     a, b = metrics.tonemap(darker), metrics.tonemap(dark)
     want = structural_similarity(a, b, **metrics.SSIM_ARGS)
     assert got == pytest.approx(want)
-    auto = structural_similarity(a, b, channel_axis=-1, data_range=float(b.max() - b.min()),
-                                 gaussian_weights=True, sigma=1.5, use_sample_covariance=False)
+    auto = structural_similarity(a, b, **{**metrics.SSIM_ARGS,
+                                          "data_range": float(b.max() - b.min())})
     assert got != pytest.approx(auto)
 
 

@@ -8,7 +8,7 @@ import pytest
 
 from backends.mitsuba_gt import (MAX_ENV_WIDTH, MitsubaBackend, droplet_levels, icosphere,
                                  sun_envmap)
-from harness.metrics import tonemap
+from harness.metrics import SSIM_ARGS as SSIM, tonemap
 from scenes import Camera, Droplets, Environment, Scene, Sun
 from scenes.generators import generate
 from skimage.metrics import structural_similarity
@@ -16,8 +16,6 @@ from tests.conftest import run_cli
 from tests.gl_helpers import render, single
 
 pytestmark = pytest.mark.mitsuba
-SSIM = dict(data_range=1, channel_axis=-1, gaussian_weights=True, sigma=1.5,
-            use_sample_covariance=False)
 
 
 def gt(scene, coverage_spp=0, **settings):

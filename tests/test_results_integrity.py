@@ -26,6 +26,7 @@ def _summary(d):
     return json.loads((d / "summary.json").read_text())
 
 
+@pytest.mark.gl
 def test_sweep_folders_depend_on_scene_args_not_flag_order(tmp_path):
     def sweep(*extra):
         p = run_cli("--json", "sweep", "cloud", *TINY, *IMP, "--no-gt", "--results", tmp_path,
@@ -43,6 +44,7 @@ def test_sweep_folders_depend_on_scene_args_not_flag_order(tmp_path):
     assert counts == {80}
 
 
+@pytest.mark.gl
 def test_run_name_is_resumed_only_by_the_same_arguments(tmp_path):
     args = ["run", "cloud", *TINY, *IMP, "--no-gt", "--results", tmp_path, "--name", "x"]
     assert run_cli(*args).returncode == 0
@@ -56,6 +58,7 @@ def test_run_name_is_resumed_only_by_the_same_arguments(tmp_path):
     assert (tmp_path / "x" / "gl-impostor" / "run.json").read_text() == first
 
 
+@pytest.mark.gl
 def test_failed_entries_are_rendered_again_on_resume(tmp_path):
     args = ["sweep", "cloud", *TINY, *IMP, "--backend", "gl-tess", "--no-gt", "--grid",
             "frames=1", "--results", tmp_path, "--name", "s"]
@@ -78,6 +81,7 @@ def test_failed_entries_are_rendered_again_on_resume(tmp_path):
     assert json.loads(pt.read_text())["entries"]["gl-tess"]["status"] == "ok"
 
 
+@pytest.mark.gl
 def test_two_runs_in_the_same_second_get_two_folders(tmp_path):
     a, b = folders.fresh(tmp_path, "s"), folders.fresh(tmp_path, "s")
     assert a != b and a.is_dir() and b.is_dir()
@@ -91,6 +95,7 @@ def test_two_runs_in_the_same_second_get_two_folders(tmp_path):
         assert _summary(Path(o))["point"]["entries"]["gl-impostor"]["status"] == "ok"
 
 
+@pytest.mark.gl
 def test_names_stay_inside_results(tmp_path):
     f = tmp_path / "evil.toml"
     p = run_cli("scene", "new", "cloud", "--particles", "30", "--out", f)
@@ -187,6 +192,7 @@ def _workers(pid):
     return out
 
 
+@pytest.mark.gl
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
 def test_a_stopped_run_leaves_no_worker(sig, tmp_path):
     env = dict(os.environ, DROPBENCH_FAULT="gl-impostor:hang")
@@ -212,6 +218,7 @@ def test_a_stopped_run_leaves_no_worker(sig, tmp_path):
     assert not any(_alive(k) for k in kids)
 
 
+@pytest.mark.gl
 def test_result_files_are_readable_and_run_folders_movable(tmp_path):
     old = os.umask(0o022)
     try:
@@ -242,6 +249,7 @@ def test_the_wrapper_keeps_the_callers_folder(tmp_path):
     assert not (ROOT / "my.toml").exists()
 
 
+@pytest.mark.gl
 def test_the_wheel_ships_every_shader_and_renders_installed(tmp_path):
     p = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps",
                         "--no-build-isolation", "-q", "-w", str(tmp_path / "w"), str(ROOT)],

@@ -119,12 +119,14 @@ def base_render(base_file, tmp_path_factory):
     return _render(base_file, tmp_path_factory.mktemp("base") / "r")
 
 
+@pytest.mark.gl
 def test_file_droplets_without_a_source_render(base_file, base_render):
     img, rec = base_render
     assert rec["scene"]["id"] == io.load(base_file).id and rec["scene"]["source"] == {}
     assert img.shape == (54, 96, 3) and np.isfinite(img).all() and img.std() > 0.01
 
 
+@pytest.mark.gl
 @pytest.mark.parametrize("field", sorted(EDITS) + ["droplets.file"])
 def test_every_field_changes_the_render(field, base_file, base_render, tmp_path):
     edit = _other_droplets if field == "droplets.file" else EDITS[field]
@@ -149,6 +151,7 @@ def test_sun_disk_radius_changes_the_ground_truth(base_file, tmp_path):
     assert rec["scene"]["id"] == io.load(f).id and not np.array_equal(a, b)
 
 
+@pytest.mark.gl
 @pytest.mark.mitsuba
 def test_run_sweep_and_gt_render_the_edited_file(base_file, base_render, tmp_path):
     """The issue's case: ior = 2.5 and fov 20 edited into a file; every command renders that
@@ -187,6 +190,7 @@ def test_run_sweep_and_gt_render_the_edited_file(base_file, base_render, tmp_pat
     assert shard["scene"]["id"] == want_id
 
 
+@pytest.mark.gl
 def test_file_overrides_keep_the_files_fields(tmp_path):
     """--resolution and --particles on a scene file change only what they name."""
     p = run_cli("scene", "new", "cloud", "--particles", "200", "--out", tmp_path / "c.toml")

@@ -109,7 +109,8 @@ class GLDropletBackend(Backend):
                      **self.defines(settings)}
         self.progs = [program(ctx, {**self.defs, "PEEL": False}, **self.stages),
                       program(ctx, {**self.defs, "PEEL": True}, **self.stages)]
-        self.uni = {**camera_uniforms(scene), "u_frustum": frustum_uniform(scene), "u_ior": m.ior, "u_rough": m.roughness,
+        self.uni = {**camera_uniforms(scene), "u_frustum": frustum_uniform(scene),
+                    "u_ior": m.ior, "u_rough": m.roughness,
                     "u_sun_dir": tuple(np.asarray(sun.direction) / np.linalg.norm(sun.direction)),
                     "u_sun_E": sun.irradiance, "u_diffuse": m.diffuse_weight,
                     "u_chi": m.absorption, **self.uniforms(scene, settings)}
