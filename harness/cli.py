@@ -13,6 +13,7 @@ import numpy as np
 
 from scenes import InputError
 from .converge import DEFAULTS as CONVERGE
+from .isolate import TIMEOUT_S
 
 RESULTS = Path("results")
 
@@ -581,7 +582,7 @@ def _run_args(x):
     x.add_argument("--no-ablation", action="store_true", help="skip the error split's "
                    "references (two ablation GTs and gl-impostor at supersample 8)")
     _output_args(x)
-    x.add_argument("--timeout", type=SECONDS, default=1800,
+    x.add_argument("--timeout", type=SECONDS, default=TIMEOUT_S,
                    help="seconds per backend render before it counts as failed")
 
 

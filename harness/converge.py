@@ -21,6 +21,11 @@ import numpy as np
 from backends.base import reference_name
 from . import isolate, metrics
 
+SHARD_TIMEOUT_S = 3600    # one batch of shards that takes longer counts as failed
+# the converging GT's defaults (the CLI's --target / --gt-target ... read them from here)
+DEFAULTS = {"target": 0.98, "shard_spp": 16, "max_spp": 4096, "time_budget_s": 3600.0,
+            "estimator": "mean"}
+
 
 def shard_job(scene_spec: dict, gt: dict, seed: int, spp: int, out_root: Path,
               coverage: bool = False) -> dict:
@@ -73,7 +78,7 @@ def workers(client, resources: dict | None = None) -> int:
     return max(1, n)
 
 
-def run_shards(jobs, client=None, timeout_s=3600, progress=None,
+def run_shards(jobs, client=None, timeout_s=SHARD_TIMEOUT_S, progress=None,
                resources: dict | None = None) -> list[str]:
     """Run shard jobs here (one batch) or as dask tasks (a batch per worker that offers
     `resources`; a lost worker's batch is retried, its finished shards come back from the
@@ -157,16 +162,11 @@ def z_test(m1, v1, m2, v2, alpha=0.01, dof=None) -> dict:
             "failed_pixels": int((np.abs(z) > z_crit).any(axis=-1).sum())}
 
 
-# the converging GT's defaults (the CLI's --target / --gt-target ... read them from here)
-DEFAULTS = {"target": 0.98, "shard_spp": 16, "max_spp": 4096, "time_budget_s": 3600.0,
-            "estimator": "mean"}
-
-
 def converge(scene_spec, gt: dict, out_root: Path, target=DEFAULTS["target"],
              shard_spp=DEFAULTS["shard_spp"], max_spp=DEFAULTS["max_spp"],
              time_budget_s=DEFAULTS["time_budget_s"], estimator=DEFAULTS["estimator"],
-             client=None, first_round=None, progress=None, timeout_s=3600, base_seed=1000,
-             resources=None):
+             client=None, first_round=None, progress=None, timeout_s=SHARD_TIMEOUT_S,
+             base_seed=1000, resources=None):
     """Add shards (in rounds that double the samples) until the droplet-region noise floor
     of `estimator` reaches `target`, or max_spp / time_budget_s runs out. A round is cut to
     what the time left allows at the rate measured so far, so the budget holds."""

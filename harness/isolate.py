@@ -11,7 +11,10 @@ import sys
 from pathlib import Path
 
 
-def run_isolated(job: dict, timeout_s: float = 1800) -> dict:
+TIMEOUT_S = 1800          # a backend render that takes longer counts as failed (--timeout)
+
+
+def run_isolated(job: dict, timeout_s: float = TIMEOUT_S) -> dict:
     """Returns run.json's content (a list of them for a job of 'shards'), or {'status':
     'failed', 'reason': ...}."""
     if "shards" in job:

@@ -39,7 +39,8 @@ DEFAULTS = {"shards": 12, "shard_spp": 32}
 
 
 def measure_point(scene, out: Path, shards=DEFAULTS["shards"], shard_spp=DEFAULTS["shard_spp"],
-                  gt=None, gl="gl-tess", client=None, timeout_s=3600, resources=None) -> dict:
+                  gt=None, gl="gl-tess", client=None, timeout_s=converge.SHARD_TIMEOUT_S,
+                  resources=None) -> dict:
     out = Path(out)
     spec = {"scene": str(scene_io.freeze(scene, out).resolve()), "scene_id": scene.id}
     gt = dict(gt or {})

@@ -114,7 +114,7 @@ def reference_jobs(gt: dict, conv: dict | None, settings: dict, ablation: bool) 
     name -> (backend, settings, folder, extra job keys). They use seed 0 like the reference
     (common random numbers: where a scene part is the same, so is its noise)."""
     base = {k: v for k, v in gt.items() if k not in (*CONVERGE_KEYS, "seeds")}
-    spp = conv["spp"] if conv is not None else gt.get("spp", 64)
+    spp = conv["spp"] if conv is not None else gt["spp"]
     jobs = {"null": (reference_name(), {**base, "spp": min(spp, NULL_MAX_SPP), "seed": 0,
                           "coverage_spp": 0}, "gt-null", {"droplets": "none"})}
     if ablation:
@@ -130,7 +130,7 @@ def reference_jobs(gt: dict, conv: dict | None, settings: dict, ablation: bool) 
 
 
 def run_point(ref: dict, settings: dict, point_dir: Path, gt: dict | None,
-              timeout_s: float = 1800, progress=None, client=None, config=None,
+              timeout_s: float = isolate.TIMEOUT_S, progress=None, client=None, config=None,
               old: dict | None = None, ablation: bool = True) -> dict:
     """ref: the frozen scene (scene_ref); settings: backend -> settings dict;
     gt: None, {'spp': .., 'seeds': [0, 1], ...} (fixed spp, two seeds) or {'target': ..,
