@@ -5,7 +5,6 @@ shades the exact front point with the same library as gl-tess, so gl-tess vs gl-
 the tessellation error and gl-impostor vs the ground truth the shading-model error."""
 from __future__ import annotations
 
-from .gl import inv_view_proj
 from .gl.droplets import GLDropletBackend
 
 
@@ -13,6 +12,3 @@ class GLImpostorBackend(GLDropletBackend):
     stages = dict(vertex_shader="droplet_tess.vert", geometry_shader="impostor.geom",
                   fragment_shader="impostor.frag")
     draw_mode = "POINTS"
-
-    def uniforms(self, scene, settings):
-        return {"u_size": self.size, "u_inv_view_proj": inv_view_proj(scene)}

@@ -36,7 +36,8 @@ class GLTessBackend(GLDropletBackend):
 
     def uniforms(self, scene, settings):
         return {"u_lod_px": settings["lod_px"], "u_fixed_level": settings["fixed_level"],
-                "u_px_scale": scene.camera.px_scale}
+                "u_px_scale": scene.camera.px_scale,
+                "u_target_px_scale": scene.camera.px_scale * settings["supersample"]}
 
     def patch_batch(self, scene, settings):
         """A draw of n patches at level L makes n (L+1)^2 vertices; the largest level comes

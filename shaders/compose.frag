@@ -1,6 +1,7 @@
 // Front-to-back compositing of one peel layer with RGB transmittance:
 // C += tau * C_layer; tau *= tau_layer. A layer texel no droplet wrote (alpha 0) passes all.
-// The transmittance's alpha accumulates droplet coverage.
+// The transmittance's alpha accumulates droplet coverage (a fraction with coverage =
+// analytic, where layer colours come premultiplied by it).
 in vec2 v_ndc;
 layout(location = 0) out vec4 o_color;
 layout(location = 1) out vec4 o_transmit;
@@ -19,5 +20,5 @@ void main() {
     vec4 lc = texelFetch(u_layer_color, px, 0);
     vec3 lt = lc.a > 0.0 ? texelFetch(u_layer_transmit, px, 0).rgb : vec3(1.0);
     o_color = vec4(c + tau * lc.rgb, 1.0);
-    o_transmit = vec4(tau * lt, max(covered, lc.a));
+    o_transmit = vec4(tau * lt, covered + lc.a - covered * lc.a);   // 1 - (1-a)(1-b)
 }

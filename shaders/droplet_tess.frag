@@ -3,6 +3,7 @@
 #include "camera.glsl"
 #include "droplet_shading.glsl"
 #include "ray_sphere.glsl"
+#include "coverage.glsl"
 in vec3 f_pos;
 flat in vec4 f_droplet;
 flat in uint f_id;
@@ -14,6 +15,30 @@ uniform sampler2D u_opaque_depth;
 uniform sampler2D u_prev_depth;
 #endif
 
+#ifdef COVERAGE_ANALYTIC
+// the facets are a footprint: coverage, the shading point and the depth are the sphere's
+out float gl_FragDepth;
+
+void main() {
+    ivec2 px = ivec2(gl_FragCoord.xy);
+    Coverage cv = pixel_coverage(gl_FragCoord.xy, f_droplet.xyz, f_droplet.w, u_eye);
+    if (cv.area <= 0.0) discard;
+    vec3 P = coverage_point(cv, gl_FragCoord.xy, f_droplet.xyz, f_droplet.w, u_eye);
+    vec4 clip = u_proj * u_view * vec4(P, 1.0);
+    float z = 0.5 * clip.z / clip.w + 0.5;
+    if (z < 0.0 || z > 1.0) discard;                   // beyond the near/far planes
+    if (z >= texelFetch(u_opaque_depth, px, 0).r) discard;
+#ifdef PEEL
+    if (z <= texelFetch(u_prev_depth, px, 0).r) discard;
+#endif
+    gl_FragDepth = z;
+    DropletShade s = shade_droplet(P, f_droplet.xyz, f_droplet.w, u_eye);
+    // premultiplied: the uncovered part of the pixel passes what lies behind
+    o_color = vec4(cv.area * s.color, cv.area);
+    o_transmit = vec4(1.0 - cv.area + cv.area * s.transmit, cv.area);
+    o_id = f_id + 1u;
+}
+#else
 void main() {
     ivec2 px = ivec2(gl_FragCoord.xy);
     if (gl_FragCoord.z >= texelFetch(u_opaque_depth, px, 0).r) discard;
@@ -32,3 +57,4 @@ void main() {
     o_transmit = vec4(s.transmit, 1.0);
     o_id = f_id + 1u;
 }
+#endif

@@ -7,6 +7,9 @@ layout(quads, equal_spacing, ccw) in;
 patch in vec4 p_droplet;
 patch in uint p_id;
 out vec3 f_pos;
+#ifdef COVERAGE_ANALYTIC
+uniform float u_target_px_scale;   // render-target pixels per unit tangent
+#endif
 flat out vec4 f_droplet;
 flat out uint f_id;
 
@@ -28,6 +31,15 @@ void main() {
     sin_max = sqrt(max(1.0 - k * k, 0.0));
 #endif
     vec3 p = cap_point(gl_TessCoord.xy, sin_max);
+#ifdef COVERAGE_ANALYTIC
+    // the cap is only the footprint here (coverage and shading come from the sphere itself):
+    // grown so it holds the disc widened by a pixel's half-diagonal, at the level's polygon
+    float de = lod_distance((u_view * vec4(d.xyz, 1.0)).xyz);
+    if (de > 0.0) {
+        float r_px = d.w * u_target_px_scale / de;
+        p.xy *= (r_px + 0.75) / (r_px * cos(0.25 * PI / gl_TessLevelOuter[0]));
+    }
+#endif
     vec3 world = d.xyz + d.w * (p.x * x + p.y * y + p.z * z);
     f_pos = world;
     f_droplet = d;

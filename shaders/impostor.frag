@@ -3,6 +3,7 @@
 #include "camera.glsl"
 #include "droplet_shading.glsl"
 #include "ray_sphere.glsl"
+#include "coverage.glsl"
 layout(depth_greater) out float gl_FragDepth;
 flat in vec4 f_droplet;
 flat in uint f_id;
@@ -13,17 +14,19 @@ uniform sampler2D u_opaque_depth;
 #ifdef PEEL
 uniform sampler2D u_prev_depth;
 #endif
-uniform mat4 u_inv_view_proj;
-uniform ivec2 u_size;
 
 void main() {
-    vec2 ndc = gl_FragCoord.xy / vec2(u_size) * 2.0 - 1.0;
-    vec4 far_p = u_inv_view_proj * vec4(ndc, 1.0, 1.0);
-    vec3 dir = normalize(far_p.xyz / far_p.w - u_eye);
     float R = f_droplet.w;
+#ifdef COVERAGE_ANALYTIC
+    Coverage cv = pixel_coverage(gl_FragCoord.xy, f_droplet.xyz, R, u_eye);
+    if (cv.area <= 0.0) discard;
+    vec3 P = coverage_point(cv, gl_FragCoord.xy, f_droplet.xyz, R, u_eye);
+#else
+    vec3 dir = pixel_dir(gl_FragCoord.xy, u_eye);
     float t = ray_sphere_near(u_eye, dir, f_droplet.xyz, R);
     if (t < 0.0) discard;
     vec3 P = u_eye + t * dir;
+#endif
     vec4 clip = u_proj * u_view * vec4(P, 1.0);
     float z = 0.5 * clip.z / clip.w + 0.5;
     if (z < 0.0 || z > 1.0) discard;                   // beyond the near/far planes
@@ -34,7 +37,13 @@ void main() {
 #endif
     gl_FragDepth = z;
     DropletShade s = shade_droplet(P, f_droplet.xyz, R, u_eye);
+#ifdef COVERAGE_ANALYTIC
+    // premultiplied: the uncovered part of the pixel passes what lies behind
+    o_color = vec4(cv.area * s.color, cv.area);
+    o_transmit = vec4(1.0 - cv.area + cv.area * s.transmit, cv.area);
+#else
     o_color = vec4(s.color, 1.0);
     o_transmit = vec4(s.transmit, 1.0);
+#endif
     o_id = f_id + 1u;
 }

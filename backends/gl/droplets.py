@@ -13,8 +13,8 @@ import numpy as np
 from scenes import Scene
 from ..base import Backend, Frame, Option
 from . import (OpaqueScene, Timer, bind, camera_uniforms, compute, create_context,
-               device_string, egl_device_env, frustum_uniform, program, read_rgba,
-               set_uniforms)
+               device_string, egl_device_env, frustum_uniform, inv_view_proj, program,
+               read_rgba, set_uniforms)
 from .culling import FORMAT, MODES, Culler, droplet_records
 
 
@@ -56,6 +56,11 @@ class GLDropletBackend(Backend):
         "small_px": Option(0.0, "cull droplets whose projected radius is below this many "
                            "pixels (0 = off); works with every culling mode", float, lo=0,
                            hi=1000),
+        "coverage": Option("raster", "a droplet's share of a pixel: 'raster' (the pixel "
+                           "centre is in or out, the paper) or 'analytic' (the exact area of "
+                           "its projected disc in the pixel, blended; needs peel layers to "
+                           "show what the uncovered part sees)", str,
+                           choices=("raster", "analytic")),
         "device": Option(-1, "EGL device index; -1 = the driver's default", int, lo=-1, hi=64),
     }
 
@@ -106,6 +111,7 @@ class GLDropletBackend(Backend):
                      "HAS_ABSORPTION": max(m.absorption) > 0,
                      "COMPOSITE_OPAQUE": settings["composite"] == "opaque",
                      "PATHS_FIRST": settings["refracted_paths"] == "first",
+                     "COVERAGE_ANALYTIC": settings["coverage"] == "analytic",
                      **self.defines(settings)}
         self.progs = [program(ctx, {**self.defs, "PEEL": False}, **self.stages),
                       program(ctx, {**self.defs, "PEEL": True}, **self.stages)]
@@ -113,7 +119,8 @@ class GLDropletBackend(Backend):
                     "u_ior": m.ior, "u_rough": m.roughness,
                     "u_sun_dir": tuple(np.asarray(sun.direction) / np.linalg.norm(sun.direction)),
                     "u_sun_E": sun.irradiance, "u_diffuse": m.diffuse_weight,
-                    "u_chi": m.absorption, **self.uniforms(scene, settings)}
+                    "u_chi": m.absorption, "u_size": self.size,
+                    "u_inv_view_proj": inv_view_proj(scene), **self.uniforms(scene, settings)}
         set_uniforms(self.progs, self.uni)
         self.compose = program(ctx, None, vertex_shader="fullscreen.vert",
                                fragment_shader="compose.frag")
@@ -189,8 +196,10 @@ class GLDropletBackend(Backend):
         draw = self._cull_first(timer)
         passes = int(draw is not None)
         prims, samples, used, acc = [], [], 0, 0
-        # an opaque droplet hides what is behind it: one layer is the whole image
-        layers = 1 if self.s["composite"] == "opaque" else self.s["peel_layers"]
+        # an opaque droplet that covers its pixels hides what is behind it: one layer is the
+        # whole image (partial coverage shows the layers behind through the rest)
+        layers = self.s["peel_layers"] if (self.s["composite"] == "transmit" or
+                                           self.s["coverage"] == "analytic") else 1
         for k in range(layers):
             if k > 0 and self.culler is not None and self.culler.later is not None:
                 draw = self._cull_layer(k, timer)
