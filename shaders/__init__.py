@@ -11,6 +11,7 @@ from pathlib import Path
 
 DIR = Path(__file__).parent
 _INCLUDE = re.compile(r'^\s*#include\s+"([^"]+)"\s*$', re.M)
+_OPEN, _CLOSE = re.compile(r"^\s*#\s*if"), re.compile(r"^\s*#\s*endif")
 STRIDE = 10000
 # Mesa writes "S:L(C): error", NVIDIA "S(L) : error"
 _LOCATION = re.compile(r"^(\d+)(?::(\d+)\(\d+\)|\((\d+)\))", re.M)
@@ -30,9 +31,13 @@ def _expand(name: str, seen: set) -> str:
     lines = (DIR / name).read_text().split("\n")
     if len(lines) >= STRIDE:
         raise ValueError(f"{name}: {len(lines)} lines; shaders.STRIDE allows {STRIDE - 1}")
-    out = [f"#line {base + 1}"]
+    out, depth = [f"#line {base + 1}"], 0
     for i, line in enumerate(lines):
+        depth += bool(_OPEN.match(line)) - bool(_CLOSE.match(line))
         m = _INCLUDE.match(line)
+        if m and depth:
+            # included once: its text would vanish with the branch, for every later includer
+            raise ValueError(f"{name}:{i + 1}: #include inside #if; include unconditionally")
         if m:
             out += [_expand(m.group(1), seen), f"#line {base + i + 2}"]
         else:

@@ -2,7 +2,7 @@
 // the sun on the front and back points (directly or through the droplet), the Fresnel
 // weights of Table 1, Bouguer absorption, cubemap reflection / refraction.
 // Switches (compiled in only when the scene needs them): HAS_SUN, HAS_DIFFUSE,
-// HAS_ABSORPTION, HAS_ENV, COMPOSITE_OPAQUE, PATHS_FIRST.
+// HAS_ABSORPTION, HAS_ENV, COMPOSITE_OPAQUE, PATHS_FIRST, LOCAL_SCREEN.
 #include "optics.glsl"
 #include "entry_solver.glsl"
 
@@ -21,6 +21,23 @@ uniform vec3 u_chi;          // 1/length
 #ifdef HAS_ENV
 uniform samplerCube u_env;
 vec3 env(vec3 d) { return texture(u_env, d).rgb; }
+#endif
+#include "screen_trace.glsl"
+#if defined(HAS_ENV) || defined(LOCAL_SCREEN)
+#define HAS_LOCAL_ENV
+// What a ray leaving the droplet at origin along d sees: the opaque scene where a screen
+// trace finds it (local_env = screen), else the environment cubemap (the paper).
+vec3 local_env(vec3 origin, vec3 d) {
+#ifdef LOCAL_SCREEN
+    vec3 c;
+    if (screen_trace(origin, d, c)) return c;
+#endif
+#ifdef HAS_ENV
+    return env(d);
+#else
+    return vec3(0.0);
+#endif
+}
 #endif
 
 vec3 absorb(float len) {
@@ -85,8 +102,8 @@ DropletShade shade_droplet(vec3 P, vec3 C, float R, vec3 eye) {
     float eta = u_ior;
     float Tv = fresnel_T(-dot(v, nf), eta);
     vec3 col = vec3(0.0);
-#ifdef HAS_ENV
-    col += fresnel_R(-dot(v, nf), eta) * env(reflect(v, nf));
+#ifdef HAS_LOCAL_ENV
+    col += fresnel_R(-dot(v, nf), eta) * local_env(P, reflect(v, nf));
 #endif
     // view ray inside, to the exact back point of the sphere (no cancellation: b < 0)
     vec3 t = refract_in(v, nf, eta);
@@ -126,8 +143,8 @@ DropletShade shade_droplet(vec3 P, vec3 C, float R, vec3 eye) {
     DropletShade o;
     o.transmit = Tv * Tv * a_view;               // exit transmittance equals entry (symmetry)
 #ifdef COMPOSITE_OPAQUE
-#ifdef HAS_ENV
-    col += o.transmit * env(refract_out(t, nb, eta));
+#ifdef HAS_LOCAL_ENV
+    col += o.transmit * local_env(B, refract_out(t, nb, eta));
 #endif
     o.transmit = vec3(0.0);
 #endif

@@ -10,7 +10,7 @@ flat in uint f_id;
 layout(location = 0) out vec4 o_color;
 layout(location = 1) out vec4 o_transmit;
 layout(location = 2) out uint o_id;
-uniform sampler2D u_opaque_depth;
+#include "opaque.glsl"
 #ifdef PEEL
 uniform sampler2D u_prev_depth;
 #endif

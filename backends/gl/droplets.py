@@ -61,6 +61,10 @@ class GLDropletBackend(Backend):
                            "its projected disc in the pixel, blended; needs peel layers to "
                            "show what the uncovered part sees)", str,
                            choices=("raster", "analytic")),
+        "local_env": Option("cubemap", "what refracted and reflected rays see: 'cubemap' (the "
+                            "environment only, the paper) or 'screen' (the opaque scene, traced "
+                            "in screen space, the cubemap where the trace misses)", str,
+                            choices=("cubemap", "screen")),
         "device": Option(-1, "EGL device index; -1 = the driver's default", int, lo=-1, hi=64),
     }
 
@@ -112,6 +116,7 @@ class GLDropletBackend(Backend):
                      "COMPOSITE_OPAQUE": settings["composite"] == "opaque",
                      "PATHS_FIRST": settings["refracted_paths"] == "first",
                      "COVERAGE_ANALYTIC": settings["coverage"] == "analytic",
+                     "LOCAL_SCREEN": settings["local_env"] == "screen",
                      **self.defines(settings)}
         self.progs = [program(ctx, {**self.defs, "PEEL": False}, **self.stages),
                       program(ctx, {**self.defs, "PEEL": True}, **self.stages)]
@@ -258,7 +263,7 @@ class GLDropletBackend(Backend):
         layer.fbo.clear(0, 0, 0, 0, depth=1.0)
         ctx.enable(moderngl.DEPTH_TEST)
         ctx.depth_func = "<"
-        bind({"opaque_depth": self.opaque.depth})
+        bind({"opaque_depth": self.opaque.depth, "opaque_color": self.opaque.color})
         if self.opaque.env_tex is not None:
             bind({"env": self.opaque.env_tex})
         if k > 0:
