@@ -52,6 +52,9 @@ class Option:
                              f", got {value!r}") from None
         if not (self.lo <= v <= self.hi) or (isinstance(v, float) and not math.isfinite(v)):
             raise InputError(name, f"must be in [{self.lo:g}, {self.hi:g}], got {v!r}")
+        if self.choices and v not in self.choices:
+            raise InputError(name, f"must be one of {', '.join(map(str, self.choices))}; "
+                             f"got {v!r}")
         return v
 
 

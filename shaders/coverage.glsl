@@ -11,8 +11,22 @@
 // Also returned: the covered part's centroid (mid), where the droplet is shaded.
 #include "pixel_ray.glsl"
 #include "ray_sphere.glsl"
+#include "droplet_shading.glsl"
 
-struct Coverage { float area; vec2 mid; };   // mid: the centroid's offset from the pixel centre
+#ifndef SHADE_GRID
+#define SHADE_GRID 1
+#endif
+#define SHADE_SAMPLES (SHADE_GRID * SHADE_GRID)
+// mid: the centroid's offset from the pixel centre; at[k], wt[k]: SHADE_SAMPLES points of
+// the covered part (a SHADE_GRID x SHADE_GRID Gauss rule in (theta, y)) and their weights
+struct Coverage { float area; vec2 mid; vec2 at[SHADE_SAMPLES]; float wt[SHADE_SAMPLES]; };
+#if SHADE_GRID == 2
+const float SG_X[2] = float[](-0.5773502692, 0.5773502692);
+const float SG_W[2] = float[](1.0, 1.0);
+#elif SHADE_GRID == 3
+const float SG_X[3] = float[](-0.7745966692, 0.0, 0.7745966692);
+const float SG_W[3] = float[](0.5555555556, 0.8888888889, 0.5555555556);
+#endif
 
 const int COVERAGE_NODES = 8;
 const float GL_X[8] = float[](-0.9602898565, -0.7966664774, -0.5255324099, -0.1834346425,
@@ -25,7 +39,10 @@ vec2 gnomonic(vec3 dir, vec3 a, vec3 e1, vec3 e2) {
 }
 
 Coverage pixel_coverage(vec2 frag, vec3 C, float R, vec3 eye) {
-    Coverage cv = Coverage(0.0, vec2(0.0));
+    Coverage cv;
+    cv.area = 0.0;
+    cv.mid = vec2(0.0);
+    for (int k = 0; k < SHADE_SAMPLES; ++k) { cv.at[k] = vec2(0.0); cv.wt[k] = 1.0 / float(SHADE_SAMPLES); }
     vec3 oc = C - eye;
     float D = length(oc);
     if (D <= R) { cv.area = 1.0; return cv; }             // the eye inside the droplet
@@ -70,15 +87,52 @@ Coverage pixel_coverage(vec2 frag, vec3 C, float R, vec3 eye) {
     }
     cv.area = clamp(area, 0.0, 1.0);
     cv.mid = area > 0.0 ? moment / area : vec2(0.0);
+#if SHADE_GRID > 1
+    float total = 0.0;
+    for (int j = 0; j < SHADE_GRID; ++j) {
+        float th = mid_t + half_t * SG_X[j];
+        float x = xm + xw * sin(th);
+        float hc = k * xw * cos(th);
+        float yc = -(m01 * x + b1) / m11;
+        float y0 = max(yc - hc, -0.5), y1 = min(yc + hc, 0.5);
+        float len = max(y1 - y0, 0.0);
+        for (int i = 0; i < SHADE_GRID; ++i) {
+            int n = SHADE_GRID * j + i;
+            cv.at[n] = vec2(x, 0.5 * (y0 + y1) + 0.5 * len * SG_X[i]);
+            cv.wt[n] = SG_W[j] * SG_W[i] * len * cos(th);
+            total += cv.wt[n];
+        }
+    }
+    for (int n = 0; n < SHADE_SAMPLES; ++n) {
+        cv.wt[n] = total > 0.0 ? cv.wt[n] / total : 1.0 / float(SHADE_SAMPLES);
+        if (total <= 0.0) cv.at[n] = cv.mid;
+    }
+#else
+    cv.at[0] = cv.mid;
+#endif
     return cv;
 }
 
-// Where a covered pixel is shaded: the view ray through its covered part's centroid meets
+// Where a covered pixel is shaded: the view ray through a point of its covered part meets
 // the sphere there (rounding aside: then the sphere point nearest that ray).
-vec3 coverage_point(Coverage cv, vec2 frag, vec3 C, float R, vec3 eye) {
-    vec3 dir = pixel_dir(frag + cv.mid, eye);
+vec3 coverage_point(vec2 at, vec2 frag, vec3 C, float R, vec3 eye) {
+    vec3 dir = pixel_dir(frag + at, eye);
     float t = ray_sphere_near(eye, dir, C, R);
     if (t > 0.0) return eye + t * dir;
     vec3 w = eye + dot(C - eye, dir) * dir - C;
     return C + R * normalize(w);
+}
+
+// The droplet's light over the covered part of the pixel: the weighted mean of its
+// SHADE_SAMPLES shaded points (one: the centroid).
+DropletShade shade_covered(Coverage cv, vec2 frag, vec3 C, float R, vec3 eye) {
+    DropletShade o;
+    o.color = vec3(0.0);
+    o.transmit = vec3(0.0);
+    for (int k = 0; k < SHADE_SAMPLES; ++k) {
+        DropletShade s = shade_droplet(coverage_point(cv.at[k], frag, C, R, eye), C, R, eye);
+        o.color += cv.wt[k] * s.color;
+        o.transmit += cv.wt[k] * s.transmit;
+    }
+    return o;
 }

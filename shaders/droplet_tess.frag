@@ -23,7 +23,7 @@ void main() {
     ivec2 px = ivec2(gl_FragCoord.xy);
     Coverage cv = pixel_coverage(gl_FragCoord.xy, f_droplet.xyz, f_droplet.w, u_eye);
     if (cv.area <= 0.0) discard;
-    vec3 P = coverage_point(cv, gl_FragCoord.xy, f_droplet.xyz, f_droplet.w, u_eye);
+    vec3 P = coverage_point(cv.mid, gl_FragCoord.xy, f_droplet.xyz, f_droplet.w, u_eye);
     vec4 clip = u_proj * u_view * vec4(P, 1.0);
     float z = 0.5 * clip.z / clip.w + 0.5;
     if (z < 0.0 || z > 1.0) discard;                   // beyond the near/far planes
@@ -32,7 +32,7 @@ void main() {
     if (z <= texelFetch(u_prev_depth, px, 0).r) discard;
 #endif
     gl_FragDepth = z;
-    DropletShade s = shade_droplet(P, f_droplet.xyz, f_droplet.w, u_eye);
+    DropletShade s = shade_covered(cv, gl_FragCoord.xy, f_droplet.xyz, f_droplet.w, u_eye);
     // premultiplied: the uncovered part of the pixel passes what lies behind
     o_color = vec4(cv.area * s.color, cv.area);
     o_transmit = vec4(1.0 - cv.area + cv.area * s.transmit, cv.area);

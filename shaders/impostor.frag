@@ -20,7 +20,7 @@ void main() {
 #ifdef COVERAGE_ANALYTIC
     Coverage cv = pixel_coverage(gl_FragCoord.xy, f_droplet.xyz, R, u_eye);
     if (cv.area <= 0.0) discard;
-    vec3 P = coverage_point(cv, gl_FragCoord.xy, f_droplet.xyz, R, u_eye);
+    vec3 P = coverage_point(cv.mid, gl_FragCoord.xy, f_droplet.xyz, R, u_eye);
 #else
     vec3 dir = pixel_dir(gl_FragCoord.xy, u_eye);
     float t = ray_sphere_near(u_eye, dir, f_droplet.xyz, R);
@@ -36,12 +36,13 @@ void main() {
     if (z <= texelFetch(u_prev_depth, px, 0).r) discard;
 #endif
     gl_FragDepth = z;
-    DropletShade s = shade_droplet(P, f_droplet.xyz, R, u_eye);
 #ifdef COVERAGE_ANALYTIC
+    DropletShade s = shade_covered(cv, gl_FragCoord.xy, f_droplet.xyz, R, u_eye);
     // premultiplied: the uncovered part of the pixel passes what lies behind
     o_color = vec4(cv.area * s.color, cv.area);
     o_transmit = vec4(1.0 - cv.area + cv.area * s.transmit, cv.area);
 #else
+    DropletShade s = shade_droplet(P, f_droplet.xyz, R, u_eye);
     o_color = vec4(s.color, 1.0);
     o_transmit = vec4(s.transmit, 1.0);
 #endif

@@ -61,6 +61,10 @@ class GLDropletBackend(Backend):
                            "its projected disc in the pixel, blended; needs peel layers to "
                            "show what the uncovered part sees)", str,
                            choices=("raster", "analytic")),
+        "shade_samples": Option(1, "with coverage = analytic: points of the covered part of a "
+                                "pixel the droplet is shaded at and averaged over (1: its "
+                                "centroid; 4, 9: a 2 x 2, 3 x 3 Gauss rule)", int,
+                                choices=(1, 4, 9), lo=1, hi=9),
         "local_env": Option("cubemap", "what refracted and reflected rays see: 'cubemap' (the "
                             "environment only, the paper) or 'screen' (the opaque scene, traced "
                             "in screen space, the cubemap where the trace misses)", str,
@@ -117,6 +121,8 @@ class GLDropletBackend(Backend):
                      "PATHS_FIRST": settings["refracted_paths"] == "first",
                      "COVERAGE_ANALYTIC": settings["coverage"] == "analytic",
                      "LOCAL_SCREEN": settings["local_env"] == "screen",
+                     "SHADE_GRID": ({1: None, 4: 2, 9: 3}[settings["shade_samples"]]
+                                    if settings["coverage"] == "analytic" else None),
                      **self.defines(settings)}
         self.progs = [program(ctx, {**self.defs, "PEEL": False}, **self.stages),
                       program(ctx, {**self.defs, "PEEL": True}, **self.stages)]
