@@ -2,7 +2,7 @@
 // the sun on the front and back points (directly or through the droplet), the Fresnel
 // weights of Table 1, Bouguer absorption, cubemap reflection / refraction.
 // Switches (compiled in only when the scene needs them): HAS_SUN, HAS_DIFFUSE,
-// HAS_ABSORPTION, HAS_ENV, COMPOSITE_OPAQUE, PATHS_FIRST, LOCAL_SCREEN.
+// HAS_ABSORPTION, HAS_ENV, COMPOSITE_OPAQUE, PATHS_FIRST, LOCAL_SCREEN, LOCAL_PROBE.
 #include "optics.glsl"
 #include "entry_solver.glsl"
 
@@ -23,16 +23,20 @@ uniform samplerCube u_env;
 vec3 env(vec3 d) { return texture(u_env, d).rgb; }
 #endif
 #include "screen_trace.glsl"
-#if defined(HAS_ENV) || defined(LOCAL_SCREEN)
+#include "probe.glsl"
+#if defined(HAS_ENV) || defined(LOCAL_SCREEN) || defined(LOCAL_PROBE)
 #define HAS_LOCAL_ENV
 // What a ray leaving the droplet at origin along d sees: the opaque scene where a screen
-// trace finds it (local_env = screen), else the environment cubemap (the paper).
+// trace finds it (local_env = screen, probe+screen), else the probe of the local scene
+// (probe, probe+screen), else the environment cubemap (the paper).
 vec3 local_env(vec3 origin, vec3 d) {
 #ifdef LOCAL_SCREEN
     vec3 c;
     if (screen_trace(origin, d, c)) return c;
 #endif
-#ifdef HAS_ENV
+#ifdef LOCAL_PROBE
+    return probe_lookup(origin, d);
+#elif defined(HAS_ENV)
     return env(d);
 #else
     return vec3(0.0);

@@ -1,5 +1,6 @@
-"""local_env = screen on the GL device: a droplet in front of a uniformly coloured wall
-refracts the wall's colour (the opaque scene, traced in screen space); with the paper's
+"""local_env on the GL device: a droplet in front of a uniformly coloured wall refracts the
+wall's colour with `screen` (the opaque scene traced in screen space), `probe` (a cube map
+of the opaque scene from the droplets' centroid) and `probe+screen`; with the paper's
 cubemap it refracts the sky. No NaN/Inf over the hard cases with every setting."""
 import dataclasses as dc
 
@@ -27,14 +28,15 @@ def _droplet_before_a_wall():
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
-def test_a_droplet_refracts_the_wall_behind_it(backend):
+@pytest.mark.parametrize("local", ["screen", "probe", "probe+screen"])
+def test_a_droplet_refracts_the_wall_behind_it(backend, local):
     sc = _droplet_before_a_wall()
     h, w = sc.camera.resolution[1], sc.camera.resolution[0]
     centre = (slice(h // 2 - 3, h // 2 + 3), slice(w // 2 - 3, w // 2 + 3))
-    screen = render(sc, backend=backend, local_env="screen").image[centre].mean(axis=(0, 1))
+    seen = render(sc, backend=backend, local_env=local).image[centre].mean(axis=(0, 1))
     cube = render(sc, backend=backend, local_env="cubemap").image[centre].mean(axis=(0, 1))
     # refraction carries most of the centre's light: red through the wall, blue-ish sky without
-    assert screen[0] > 4 * screen[2] and screen[0] > 0.5 * RED[0]
+    assert seen[0] > 4 * seen[2] and seen[0] > 0.5 * RED[0]
     assert cube[2] > cube[0]
 
 
@@ -44,6 +46,9 @@ def test_screen_trace_falls_back_to_the_sky_where_nothing_is_behind(backend):
     a = render(sc, backend=backend, local_env="screen").image
     b = render(sc, backend=backend, local_env="cubemap").image
     assert np.abs(a - b).max() < 1e-5
+    # the probe of a scene without occluders is the sky again, at 128 px a face
+    c = render(sc, backend=backend, local_env="probe").image
+    assert np.abs(c - b).mean() < 2e-3 and np.abs(c - b).max() < 0.05
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
@@ -52,6 +57,6 @@ def test_hard_cases_stay_finite_with_every_setting(backend, case):
     scene = generate("hard-cases", seed=0, resolution=(96, 54), params={"case": case})
     for coverage in ("raster", "analytic"):
         for composite in ("opaque", "transmit"):
-            fr = render(scene, backend=backend, local_env="screen", coverage=coverage,
-                        composite=composite)
+            fr = render(scene, backend=backend, local_env="probe+screen", coverage=coverage,
+                        composite=composite, probe_size=32)
             assert np.isfinite(fr.image).all(), (coverage, composite)

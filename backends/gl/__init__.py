@@ -43,7 +43,7 @@ def device_string(ctx) -> str:
 # UNIT[NAME] (set once per program by `program`), and `bind` puts textures there.
 UNIT = {"env": 0, "opaque_depth": 1, "prev_depth": 2, "acc_color": 3, "acc_transmit": 4,
         "layer_color": 5, "layer_transmit": 6, "hiz": 7, "prev_id": 8, "opaque_color": 9,
-        "tex": 10}
+        "tex": 10, "probe": 11}
 
 
 class ShaderError(RuntimeError):
@@ -97,18 +97,18 @@ def bind(textures: dict):
         tex.use(UNIT[k])
 
 
-def camera_uniforms(scene: Scene) -> dict:
-    """The uniforms of shaders/camera.glsl."""
-    cam = scene.camera
+def camera_uniforms(scene) -> dict:
+    """The uniforms of shaders/camera.glsl, for a Scene's camera or a Camera."""
+    cam = getattr(scene, "camera", scene)
     r, u, b = cam.basis()
     return {"u_view": cam.view_matrix(), "u_proj": cam.projection_matrix(),
             "u_eye": tuple(cam.position), "u_cam_back": tuple(b), "u_cam_right": tuple(r),
             "u_cam_up": tuple(u)}
 
 
-def inv_view_proj(scene: Scene) -> np.ndarray:
+def inv_view_proj(scene) -> np.ndarray:
     """NDC -> world, for the shaders that rebuild a pixel's ray (sky, impostor)."""
-    cam = scene.camera
+    cam = getattr(scene, "camera", scene)
     return np.linalg.inv(cam.projection_matrix() @ cam.view_matrix())
 
 
@@ -174,12 +174,21 @@ class OpaqueScene:
         set_uniforms([self.sky, self.occ_prog], {**camera_uniforms(scene),
                                                  "u_inv_view_proj": inv_view_proj(scene)})
 
-    def draw(self):
+    def draw(self, viewport=None, camera=None):
+        """The opaque scene into the target; viewport (x, y, w, h) and camera: one tile of the
+        target seen from another camera (the probe's faces); the whole target is cleared only
+        when no viewport is given."""
         import moderngl
         ctx = self.ctx
         self.fbo.use()
-        ctx.viewport = (0, 0, *self.size)
-        self.fbo.clear(0, 0, 0, 1, depth=1.0)
+        if viewport is None:
+            ctx.viewport = (0, 0, *self.size)
+            self.fbo.clear(0, 0, 0, 1, depth=1.0)
+        else:
+            ctx.viewport = viewport
+        if camera is not None:
+            set_uniforms([self.sky, self.occ_prog], {
+                **camera_uniforms(camera), "u_inv_view_proj": inv_view_proj(camera)})
         ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE | moderngl.BLEND)
         if self.env_tex is not None:
             bind({"env": self.env_tex})

@@ -3,7 +3,8 @@ layer (Everitt, composited front to back with RGB transmittance), the culling pa
 resolve. A backend says how a droplet becomes fragments: `stages`, `draw_mode`, `defines`,
 `uniforms`; the shading library (shaders/droplet_shading.glsl) is the same for all.
 
-A frame runs the stages in order: opaque -> cull -> (draw layer -> compose)* -> resolve."""
+A frame runs the stages in order: opaque (-> probe) -> cull -> (draw layer -> compose)* ->
+resolve."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -16,6 +17,7 @@ from . import (OpaqueScene, Timer, bind, camera_uniforms, compute, create_contex
                device_string, egl_device_env, frustum_uniform, inv_view_proj, program,
                read_rgba, set_uniforms)
 from .culling import FORMAT, MODES, Culler, droplet_records
+from .probe import Probe
 
 
 @dataclass
@@ -66,9 +68,12 @@ class GLDropletBackend(Backend):
                                 "centroid; 4, 9: a 2 x 2, 3 x 3 Gauss rule)", int,
                                 choices=(1, 4, 9), lo=1, hi=9),
         "local_env": Option("cubemap", "what refracted and reflected rays see: 'cubemap' (the "
-                            "environment only, the paper) or 'screen' (the opaque scene, traced "
-                            "in screen space, the cubemap where the trace misses)", str,
-                            choices=("cubemap", "screen")),
+                            "environment only, the paper), 'screen' (the opaque scene traced in "
+                            "screen space, the cubemap where the trace misses), 'probe' (the "
+                            "opaque scene as a cube map from the droplets' centroid, rendered "
+                            "each frame, parallax-corrected) or 'probe+screen'", str,
+                            choices=("cubemap", "screen", "probe", "probe+screen")),
+        "probe_size": Option(128, "local_env probe: pixels per cube face", int, lo=8, hi=2048),
         "device": Option(-1, "EGL device index; -1 = the driver's default", int, lo=-1, hi=64),
     }
 
@@ -107,6 +112,8 @@ class GLDropletBackend(Backend):
         w, h = scene.camera.resolution
         self.out_size, self.size = (w, h), (w * ss, h * ss)
         self.opaque = OpaqueScene(self.ctx, scene, self.size)
+        self.probe = (Probe(self.ctx, scene, settings["probe_size"])
+                      if "probe" in settings["local_env"] else None)
         self._compile(scene, settings)
         self._allocate()
         self._prepare_culling(scene, settings)
@@ -120,7 +127,8 @@ class GLDropletBackend(Backend):
                      "COMPOSITE_OPAQUE": settings["composite"] == "opaque",
                      "PATHS_FIRST": settings["refracted_paths"] == "first",
                      "COVERAGE_ANALYTIC": settings["coverage"] == "analytic",
-                     "LOCAL_SCREEN": settings["local_env"] == "screen",
+                     "LOCAL_SCREEN": "screen" in settings["local_env"],
+                     "LOCAL_PROBE": "probe" in settings["local_env"],
                      "SHADE_GRID": ({1: None, 4: 2, 9: 3}[settings["shade_samples"]]
                                     if settings["coverage"] == "analytic" else None),
                      **self.defines(settings)}
@@ -131,7 +139,9 @@ class GLDropletBackend(Backend):
                     "u_sun_dir": tuple(np.asarray(sun.direction) / np.linalg.norm(sun.direction)),
                     "u_sun_E": sun.irradiance, "u_diffuse": m.diffuse_weight,
                     "u_chi": m.absorption, "u_size": self.size,
-                    "u_inv_view_proj": inv_view_proj(scene), **self.uniforms(scene, settings)}
+                    "u_inv_view_proj": inv_view_proj(scene),
+                    **(self.probe.uniforms() if self.probe is not None else {}),
+                    **self.uniforms(scene, settings)}
         set_uniforms(self.progs, self.uni)
         self.compose = program(ctx, None, vertex_shader="fullscreen.vert",
                                fragment_shader="compose.frag")
@@ -204,6 +214,9 @@ class GLDropletBackend(Backend):
         timer = Timer(self.ctx)
         self.opaque.draw()
         timer.lap("opaque")
+        if self.probe is not None:
+            self.probe.draw()
+            timer.lap("probe")
         draw = self._cull_first(timer)
         passes = int(draw is not None)
         prims, samples, used, acc = [], [], 0, 0
@@ -270,6 +283,8 @@ class GLDropletBackend(Backend):
         ctx.enable(moderngl.DEPTH_TEST)
         ctx.depth_func = "<"
         bind({"opaque_depth": self.opaque.depth, "opaque_color": self.opaque.color})
+        if self.probe is not None:
+            bind({"probe": self.probe.texture})
         if self.opaque.env_tex is not None:
             bind({"env": self.opaque.env_tex})
         if k > 0:
