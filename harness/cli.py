@@ -524,6 +524,34 @@ def cmd_score(a):
     return 0
 
 
+def _option_text(name, o) -> str:
+    if o.choices:
+        rng = " | ".join(map(str, o.choices))
+    elif o.kind is str:
+        rng = "text"
+    else:
+        rng = f"{o.kind.__name__} in [{o.lo:g}, {o.hi:g}]"
+    return f"  {name:16s} {str(o.default):10s} {rng}\n      {o.help}"
+
+
+def cmd_settings(a):
+    """Each backend's --set options, from their Option declarations."""
+    from backends.base import check_names, load_backend, registry
+    names = [a.backend] if a.backend else sorted(registry())
+    check_names(names)
+    out, text = {}, []
+    for n in names:
+        cls = load_backend(n)
+        opts = cls.all_options()
+        out[n] = {"role": cls.role, "options": {
+            k: {"default": o.default, "type": o.kind.__name__, "choices": list(o.choices),
+                "lo": o.lo, "hi": o.hi, "help": o.help} for k, o in opts.items()}}
+        text.append(f"{n} ({cls.role})")
+        text += [_option_text(k, o) for k, o in sorted(opts.items())]
+    _emit(a, out, "\n".join(text))
+    return 0
+
+
 def cmd_report(a):
     from . import report
     path = report.rebuild(Path(a.run))
@@ -685,6 +713,9 @@ def _add_results(sub):
     rp = sub.add_parser("report", help="(re)build the HTML report of a run or sweep folder")
     rp.add_argument("run")
     rp.set_defaults(fn=cmd_report)
+    st = sub.add_parser("settings", help="each backend's --set options: default, range, meaning")
+    st.add_argument("backend", nargs="?", help="one backend (default: every installed one)")
+    st.set_defaults(fn=cmd_settings)
 
 
 def build_parser():
@@ -718,6 +749,10 @@ def main(argv=None):
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         sys.exit(130)
+    except BrokenPipeError:            # `dropbench settings | head`: the reader left
+        import os
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        sys.exit(141)
 
 
 if __name__ == "__main__":

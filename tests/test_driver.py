@@ -207,3 +207,27 @@ def test_sweep_points_on_a_local_cluster_match_a_serial_sweep(tmp_path):
         assert np.array_equal(a, b), pid
     sw = json.loads((tmp_path / "dask" / "sweep.json").read_text())
     assert [p["values"]["lod_px"] for p in sw["points"]] == [0.5, 2.0]
+
+
+def test_settings_lists_every_option_and_the_readme_agrees():
+    """`dropbench settings` prints each backend's options from their declarations, and the
+    README's table of shared GL settings gives the same defaults."""
+    import re
+    from backends.gl_tess import GLTessBackend
+    p = run_cli("--json", "settings")
+    assert p.returncode == 0, p.stderr
+    got = json.loads(p.stdout)
+    assert got["mitsuba"]["role"] == "reference" and got["gl-tess"]["role"] == "candidate"
+    opts = GLTessBackend.all_options()
+    assert set(got["gl-tess"]["options"]) == set(opts)
+    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    table = readme.split("**Backend settings**", 1)[1].split("\n\n", 2)[1]   # the first table
+    rows = re.findall(r"^\| `(\w+)` \| `?([^`|]+?)`? \|", table, re.M)
+    assert len(rows) >= 10
+    for name, default in rows:
+        assert name in opts, f"README lists {name}, which no GL option declares"
+        want = opts[name].default
+        assert (float(default) == want) if isinstance(want, (int, float)) else default == want, \
+            (name, default, want)
+    p = run_cli("settings", "nosuch")
+    assert p.returncode == 2 and p.stderr.count("\n") == 1
