@@ -729,7 +729,21 @@ def build_parser():
     for add in (_add_scene, _add_render, _add_runs, _add_numerics, _add_bench, _add_gt,
                 _add_knobs, _add_results):
         add(sub)
+    _global_flags_anywhere(p)
     return p
+
+
+def _global_flags_anywhere(p):
+    """--json and --quiet after the subcommand too (`dropbench run ... --json`): every
+    subcommand parser takes them, defaulting to 'not given' so the top level's value stands."""
+    for action in p._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sp in set(action.choices.values()):
+                sp.add_argument("--json", action="store_true", default=argparse.SUPPRESS,
+                                help="machine-readable output")
+                sp.add_argument("--quiet", action="store_true", default=argparse.SUPPRESS,
+                                help="print nothing but errors")
+                _global_flags_anywhere(sp)
 
 
 def _terminate(signum, frame):

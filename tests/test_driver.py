@@ -231,3 +231,13 @@ def test_settings_lists_every_option_and_the_readme_agrees():
             (name, default, want)
     p = run_cli("settings", "nosuch")
     assert p.returncode == 2 and p.stderr.count("\n") == 1
+
+
+def test_global_flags_work_after_the_subcommand(tmp_path):
+    new = ["scene", "new", "cloud", "--particles", "10", "--out"]
+    for args in (["--json", *new, tmp_path / "a.toml"], [*new, tmp_path / "b.toml", "--json"]):
+        p = run_cli(*args)
+        assert p.returncode == 0, p.stderr
+        assert json.loads(p.stdout)["toml"].endswith(".toml")
+    p = run_cli(*new, tmp_path / "c.toml", "--quiet")
+    assert p.returncode == 0 and p.stdout == ""
