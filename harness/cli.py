@@ -248,7 +248,7 @@ def _run_folder(a, scene) -> Path:
 
 def cmd_run(a):
     """One scene, the chosen backends (default: every available one) and the ground truth."""
-    from . import output, report, runs
+    from . import output, report, results_csv, runs
     scene = _scene(a)
     classes = runs.backend_classes(a.backend)
     gt = _gt_settings(a)
@@ -270,6 +270,7 @@ def cmd_run(a):
         point["entries"][n] = {"status": "unavailable", "reason": why, "backend": n}
     summary = {**_machine_summary(scene), "point": point}
     output.write_json(run_dir / "summary.json", summary)
+    results_csv.write(run_dir / "results.csv", [point])
     path = report.write_run(run_dir, summary)
     lines = _entry_lines(point)
     st = point.get("gt_status")
@@ -329,7 +330,7 @@ def _probe(classes, gt):
 def cmd_sweep(a):
     from tqdm import tqdm
     from scenes.io import scene_from_arg
-    from . import folders, output, report, runs
+    from . import folders, output, report, results_csv, runs
     grid = runs.parse_grid(a.grid)
     if not grid:
         raise InputError("--grid", "give at least one, e.g. --grid 'lod_px=0.5,1,2'")
@@ -371,6 +372,7 @@ def cmd_sweep(a):
                                  resources, ablation=not a.no_ablation)
     summary = {**_machine_summary(base_scene), "grid": grid, "points": points}
     output.write_json(sweep_dir / "sweep.json", summary)
+    results_csv.write(sweep_dir / "results.csv", points)
     path = report.write_sweep(sweep_dir, summary)
     failed = sum(e["status"] != "ok" for p in points for e in p["entries"].values())
     _emit(a, {"sweep": str(sweep_dir), "report": str(path), "points": len(points),

@@ -438,8 +438,11 @@ def read_summary(folder: Path, names=("sweep.json", "summary.json")) -> tuple[st
 
 def rebuild(run_dir: Path) -> Path:
     from scenes import InputError
+    from . import results_csv
     name, doc = read_summary(run_dir)
     try:
+        results_csv.write(Path(run_dir) / "results.csv",
+                          doc["points"] if name == "sweep.json" else [doc["point"]])
         return (write_sweep if name == "sweep.json" else write_run)(Path(run_dir), doc)
     except (KeyError, TypeError, AttributeError, IndexError, FileNotFoundError,
             ValueError) as e:

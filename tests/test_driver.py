@@ -82,11 +82,19 @@ def test_run_writes_results_and_a_readable_report(tmp_path):
     assert len(point["gt_entries"]) == 2 and all(g["status"] == "ok" for g in point["gt_entries"])
     run_json = json.loads((d / "gl-tess" / "run.json").read_text())
     assert run_json["frame_ms"] == e["frame_ms"]
+    import pandas as pd
+    df = pd.read_csv(d / "results.csv")
+    assert list(df["backend"]) == list(point["entries"])
+    row = df[df["backend"] == "gl-tess"].iloc[0]
+    assert row["metric.ssim"] == pytest.approx(e["metrics"]["ssim"])
+    assert row["set.lod_px"] == 1.0 and row["gt.spp"] == 8
     text = check_report(d / "report.html", d)
     assert "gl-tess" in text and "ground truth" in text and 'alt="speed vs error"' in text
     # report rebuilds from the folder alone
     os.remove(d / "report.html")
+    os.remove(d / "results.csv")
     assert run_cli("report", d).returncode == 0 and (d / "report.html").exists()
+    assert (d / "results.csv").exists()
 
 
 @pytest.mark.gl
@@ -133,6 +141,12 @@ def test_sweep_grid_runs_and_resumes_after_interrupt(tmp_path):
     assert prims[(200, 0.5)] >= prims[(200, 1)] >= prims[(200, 2)]
     assert prims[(400, 0.5)] > prims[(200, 0.5)]
     assert not list(tmp_path.rglob(".*.tmp*"))
+    import pandas as pd
+    df = pd.read_csv(tmp_path / "s" / "results.csv")               # the tidy table
+    assert len(df) == 6 and set(df["backend"]) == {"gl-tess"}
+    assert sorted(zip(df["grid.particles"], df["grid.lod_px"])) == sorted(prims)
+    got = {(r["grid.particles"], r["grid.lod_px"]): r["count.primitives"] for _, r in df.iterrows()}
+    assert all(got[k] >= prims[k] for k in prims) and (df["frame_ms"] > 0).all()
 
 
 def test_atomic_writes_keep_the_old_file(tmp_path):
