@@ -34,6 +34,17 @@ const float GL_X[8] = float[](-0.9602898565, -0.7966664774, -0.5255324099, -0.18
 const float GL_W[8] = float[](0.1012285363, 0.2223810345, 0.3137066459, 0.3626837834,
                               0.3626837834, 0.3137066459, 0.2223810345, 0.1012285363);
 
+// The ellipse in pixel offsets, x = xm + xw sin(theta): at theta, its chord's x and its
+// y-interval clipped to the pixel, (x, y0, y1).
+struct Ellipse { float xm, xw, k, m01, b1, m11; };
+
+vec3 chord(Ellipse e, float th) {
+    float x = e.xm + e.xw * sin(th);
+    float hc = e.k * e.xw * cos(th);
+    float yc = -(e.m01 * x + e.b1) / e.m11;
+    return vec3(x, max(yc - hc, -0.5), min(yc + hc, 0.5));
+}
+
 vec2 gnomonic(vec3 dir, vec3 a, vec3 e1, vec3 e2) {
     return vec2(dot(dir, e1), dot(dir, e2)) / dot(dir, a);
 }
@@ -71,19 +82,16 @@ Coverage pixel_coverage(vec2 frag, vec3 C, float R, vec3 eye) {
     float t_lo = asin(clamp((lo - xm) / xw, -1.0, 1.0));
     float t_hi = asin(clamp((hi - xm) / xw, -1.0, 1.0));
     float half_t = 0.5 * (t_hi - t_lo), mid_t = 0.5 * (t_hi + t_lo);
-    float k = sqrt(det) / m11;                              // half chord = k xw cos(theta)
+    Ellipse e = Ellipse(xm, xw, sqrt(det) / m11, m01, b1, m11);   // half chord: k xw cos
     float area = 0.0;
     vec2 moment = vec2(0.0);
     for (int i = 0; i < COVERAGE_NODES; ++i) {
         float th = mid_t + half_t * GL_X[i];
-        float x = xm + xw * sin(th);
-        float hc = k * xw * cos(th);
-        float yc = -(m01 * x + b1) / m11;
-        float y0 = max(yc - hc, -0.5), y1 = min(yc + hc, 0.5);
-        float len = max(y1 - y0, 0.0);
+        vec3 c = chord(e, th);
+        float len = max(c.z - c.y, 0.0);
         float w = GL_W[i] * half_t * xw * cos(th);          // dx = xw cos(theta) dtheta
         area += w * len;
-        moment += w * len * vec2(x, 0.5 * (y0 + y1));
+        moment += w * len * vec2(c.x, 0.5 * (c.y + c.z));
     }
     cv.area = clamp(area, 0.0, 1.0);
     cv.mid = area > 0.0 ? moment / area : vec2(0.0);
@@ -91,14 +99,11 @@ Coverage pixel_coverage(vec2 frag, vec3 C, float R, vec3 eye) {
     float total = 0.0;
     for (int j = 0; j < SHADE_GRID; ++j) {
         float th = mid_t + half_t * SG_X[j];
-        float x = xm + xw * sin(th);
-        float hc = k * xw * cos(th);
-        float yc = -(m01 * x + b1) / m11;
-        float y0 = max(yc - hc, -0.5), y1 = min(yc + hc, 0.5);
-        float len = max(y1 - y0, 0.0);
+        vec3 c = chord(e, th);
+        float len = max(c.z - c.y, 0.0);
         for (int i = 0; i < SHADE_GRID; ++i) {
             int n = SHADE_GRID * j + i;
-            cv.at[n] = vec2(x, 0.5 * (y0 + y1) + 0.5 * len * SG_X[i]);
+            cv.at[n] = vec2(c.x, 0.5 * (c.y + c.z) + 0.5 * len * SG_X[i]);
             cv.wt[n] = SG_W[j] * SG_W[i] * len * cos(th);
             total += cv.wt[n];
         }
