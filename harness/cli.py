@@ -234,7 +234,7 @@ def _machine_summary(scene):
     from . import fingerprint
     return {"scene": {"id": scene.id, "name": scene.name, "droplets": scene.count,
                       "resolution": list(scene.camera.resolution), "source": scene.source},
-            "machine": fingerprint.machine()}
+            "machine": fingerprint.machine(), "source": fingerprint.source()}
 
 
 def _run_folder(a, scene) -> Path:

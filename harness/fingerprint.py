@@ -2,11 +2,15 @@
 The renderer/device string comes from each Frame."""
 from __future__ import annotations
 
+import functools
 import os
 import platform
+import subprocess
 from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
 
-PACKAGES = ("numpy", "moderngl", "glcontext", "mitsuba", "drjit", "scikit-image")
+PACKAGES = ("numpy", "moderngl", "glcontext", "mitsuba", "drjit", "scikit-image", "scipy",
+            "pillow", "OpenEXR", "flip-evaluator", "matplotlib", "dask", "distributed")
 
 
 def cpu_model() -> str:
@@ -35,6 +39,26 @@ def packages() -> dict:
         except PackageNotFoundError:
             out[p] = None
     return out
+
+
+@functools.lru_cache(maxsize=None)
+def source() -> dict:
+    """The git commit of the code that ran and whether tracked files differed from it; None
+    where the code is not a git checkout's (an installed wheel)."""
+    root = Path(__file__).resolve().parent.parent
+    if not (root / ".git").exists():
+        return {"commit": None, "dirty": None}
+    try:
+        head = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"],
+                              capture_output=True, text=True, timeout=10)
+        diff = subprocess.run(["git", "-C", str(root), "status", "--porcelain",
+                               "--untracked-files=no"], capture_output=True, text=True,
+                              timeout=10)
+    except (OSError, subprocess.TimeoutExpired):
+        return {"commit": None, "dirty": None}
+    if head.returncode or diff.returncode:
+        return {"commit": None, "dirty": None}
+    return {"commit": head.stdout.strip(), "dirty": bool(diff.stdout.strip())}
 
 
 def machine() -> dict:

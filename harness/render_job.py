@@ -113,6 +113,7 @@ def _frames_and_write(job, scene, backend, settings, prepare_ms, ckey, out) -> d
         "finite": bool(np.isfinite(img).all()),
         "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         "machine": fingerprint.machine(), "dropbench": __version__,
+        "source": fingerprint.source(),
         "finished": datetime.now(timezone.utc).isoformat(timespec="seconds"),
     }
     output.write_npy(f"{out}/image.npy", img)

@@ -78,6 +78,11 @@ def test_run_writes_results_and_a_readable_report(tmp_path):
         assert isinstance(e[k], t), (k, type(e[k]))
     assert set(e["scene"]) >= {"id", "droplets", "resolution"} and e["frame_ms"] > 0
     assert {"cpu", "cores", "packages"} <= set(e["machine"])
+    assert {"scipy", "pillow", "flip-evaluator"} <= set(e["machine"]["packages"])
+    head = subprocess.run(["git", "-C", str(Path(__file__).resolve().parent.parent), "rev-parse",
+                           "HEAD"], capture_output=True, text=True).stdout.strip()
+    assert e["source"]["commit"] == head == summary["source"]["commit"]
+    assert isinstance(e["source"]["dirty"], bool)
     assert e["metrics"]["ssim"] is not None and point["noise_floor"]["ssim"] is not None
     assert len(point["gt_entries"]) == 2 and all(g["status"] == "ok" for g in point["gt_entries"])
     run_json = json.loads((d / "gl-tess" / "run.json").read_text())
