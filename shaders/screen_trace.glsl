@@ -24,6 +24,14 @@ vec3 to_target(vec3 p_view) {               // view point -> (pixel x, pixel y, 
     return vec3((c.xy / c.w * 0.5 + 0.5) * vec2(u_size), 1.0 / p_view.z);
 }
 
+ivec2 target_texel(vec3 q) { return clamp(ivec2(q.xy), ivec2(0), u_size - 1); }
+
+// Is the ray point q (pixel x, pixel y, 1 / z) behind the opaque surface there? (1: the sky)
+bool behind(vec3 q) {
+    float w = texelFetch(u_opaque_depth, target_texel(q), 0).r;
+    return w < 1.0 && 1.0 / q.z < view_depth(w);
+}
+
 bool screen_trace(vec3 origin, vec3 dir, out vec3 color) {
     vec3 o = (u_view * vec4(origin, 1.0)).xyz;
     vec3 d = mat3(u_view) * dir;
@@ -42,22 +50,15 @@ bool screen_trace(vec3 origin, vec3 dir, out vec3 color) {
     float prev = 0.0;
     for (int i = 1; i <= SCREEN_STEPS; ++i) {
         float s = s1 * float(i) / float(SCREEN_STEPS);
-        vec3 q = mix(a, b, s);
-        ivec2 px = clamp(ivec2(q.xy), ivec2(0), u_size - 1);
-        float w = texelFetch(u_opaque_depth, px, 0).r;
-        float zr = 1.0 / q.z;
-        if (w < 1.0 && zr < view_depth(w)) {             // behind a surface (1: the sky)
+        if (behind(mix(a, b, s))) {
             float lo = prev, hi = s;
             for (int j = 0; j < 5; ++j) {
                 float m = 0.5 * (lo + hi);
-                vec3 qm = mix(a, b, m);
-                ivec2 pm = clamp(ivec2(qm.xy), ivec2(0), u_size - 1);
-                float wm = texelFetch(u_opaque_depth, pm, 0).r;
-                if (wm < 1.0 && 1.0 / qm.z < view_depth(wm)) hi = m;
+                if (behind(mix(a, b, m))) hi = m;
                 else lo = m;
             }
             vec3 qh = mix(a, b, hi);
-            ivec2 ph = clamp(ivec2(qh.xy), ivec2(0), u_size - 1);
+            ivec2 ph = target_texel(qh);
             float zh = view_depth(texelFetch(u_opaque_depth, ph, 0).r);
             if (zh - 1.0 / qh.z > SCREEN_THICKNESS * -zh) return false;   // behind an object
             color = texelFetch(u_opaque_color, ph, 0).rgb;
