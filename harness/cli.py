@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import signal
 import sys
@@ -12,14 +11,31 @@ from pathlib import Path
 import numpy as np
 
 from scenes import InputError
+from . import output
 from .converge import DEFAULTS as CONVERGE
 from .isolate import TIMEOUT_S
 
 RESULTS = Path("results")
 
 
+class Help(argparse.RawDescriptionHelpFormatter):
+    """--help shows each option's default (where it has one) and keeps the examples' lines."""
+
+    def _get_help_string(self, action):
+        h = action.help or ""
+        if action.default not in (None, False, argparse.SUPPRESS) and "%(default)" not in h \
+                and (action.option_strings or action.nargs in ("?", "*")):
+            h += " (default: %(default)s)"
+        return h
+
+
 class Parser(argparse.ArgumentParser):
-    """argparse with the house error format: one line, exit status 2."""
+    """argparse with the house error format (one line, exit status 2) and --help with
+    defaults and an example."""
+
+    def __init__(self, *args, **kw):
+        kw.setdefault("formatter_class", Help)
+        super().__init__(*args, **kw)
 
     def error(self, message):
         print(f"error: {self.prog}: {message} (see --help)", file=sys.stderr)
@@ -56,7 +72,7 @@ FRACTION = _number(float, 0, 1, lo_open=True, what="in (0, 1), e.g. 0.98")
 def _scene_args(p, default=None):
     p.add_argument("scene", nargs="?" if default else None, default=default,
                    help="preset name (tire-spray, rain, cloud, vof, hard-cases:CASE) or a "
-                   ".toml scene file" + (" (default: %(default)s)" if default else ""))
+                   ".toml scene file")
     p.add_argument("--particles", type=POSITIVE_INT, help="droplet count (presets, or a scene "
                    "file's generator)")
     p.add_argument("--seed", type=SEED, help="generator seed (presets, or a scene file's "
@@ -80,20 +96,9 @@ def _settings(pairs) -> dict:
     return out
 
 
-def _strict(o):
-    """JSON has no NaN or Infinity (PSNR of identical images is inf): those become null."""
-    if isinstance(o, float) and not math.isfinite(o):
-        return None
-    if isinstance(o, dict):
-        return {k: _strict(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_strict(v) for v in o]
-    return o
-
-
 def _emit(a, obj, text):
     if a.json:
-        print(json.dumps(_strict(obj), indent=2, default=str, allow_nan=False))
+        print(output.dumps(obj, indent=2))
     elif not a.quiet:
         print(text)
 
@@ -208,10 +213,13 @@ def _say(a, line):
 def _entry_progress(backend, r):
     if r["status"] != "ok":
         text = f"{r['status']}: {r.get('reason', '')}"
-    elif r.get("cache_hit"):
-        text = "cache hit"
     elif r.get("shards"):
-        text = f"{r['shards']} shards, {r['settings']['spp']} spp in {r['seconds']:.1f} s"
+        hits = r.get("cached_shards", 0)
+        text = (f"{r['shards']} shards, {r['settings']['spp']} spp: "
+                + ("all from the cache" if hits == r["shards"] else
+                   f"{r['seconds']:.1f} s" + (f" ({hits} from the cache)" if hits else "")))
+    elif r.get("cache_hit"):
+        text = "cache hit (not a timing)"
     else:
         text = f"{r['frame_ms']:.1f} ms/frame"
     return f"  {backend:12s} {text}"
@@ -280,7 +288,11 @@ def cmd_run(a):
                      f"{st['target']})")
     _emit(a, {"run": str(run_dir), "report": str(path), "point": point},
           "\n".join(lines + [f"report: {path}"]))
-    return 0 if any(e["status"] == "ok" for e in point["entries"].values()) else 1
+    if not any(e["status"] == "ok" for e in point["entries"].values()):
+        print("error: no backend produced an image (the lines above and the report say why)",
+              file=sys.stderr)
+        return 1
+    return 0
 
 
 def _num(x, spec=".4f"):
@@ -360,11 +372,14 @@ def cmd_sweep(a):
         config = runs.config_id(scene.id, runs.effective_settings(settings, classes), gt,
                                 not a.no_ablation)
         todo.append((values, sweep_dir / "points" / runs.point_id(values), scene, settings,
-                     config))
+                     config, runs.effective_settings(settings, classes)))
+    shared = runs.shared_renders([(t[2].id, t[5]) for t in todo])
     plan = [(values, pdir, runs.scene_ref(pdir, scene), settings, config,
-             runs.claim(pdir, scene, config, "--name"))
-            for values, pdir, scene, settings, config in todo]
+             runs.claim(pdir, scene, config, "--name"), sh)
+            for (values, pdir, scene, settings, config, _), sh in zip(todo, shared)]
     del scenes, todo
+    if not a.quiet and not a.json:
+        print(_sweep_plan_line(plan), file=sys.stderr)
     bar = tqdm(total=len(plan), desc=name, unit="point", disable=a.quiet or a.json)
     with bar, _cluster(a) as client:
         points = runs.run_points(plan, sweep_dir, gt, a.timeout, client,
@@ -379,6 +394,20 @@ def cmd_sweep(a):
               "failed_entries": failed},
           f"{len(points)} points, {failed} failed entries; report: {path}")
     return 0
+
+
+def _sweep_plan_line(plan) -> str:
+    """What a sweep will do: points done already (resumed), renders shared between points."""
+    from .runs import finished
+    done = sum(finished(old) for *_, old, _ in plan)
+    shared = sum(len(sh) for *_, sh in plan)
+    parts = [f"{len(plan)} points"]
+    if done:
+        parts.append(f"{done} already done (resumed: skipped)")
+    if shared:
+        parts.append(f"{shared} renders shared with an earlier point (same scene and "
+                     "effective settings)")
+    return "sweep: " + ", ".join(parts)
 
 
 def cmd_numerics(a):
@@ -586,7 +615,8 @@ def _converge_args(x, prefix, target=CONVERGE["target"]):
     x.add_argument(f"--{prefix}estimator", choices=("mean", "mom"),
                    default=CONVERGE["estimator"],
                    help="plain mean, or median-of-means (biased, firefly-robust)")
-    x.add_argument(f"--{prefix}max-spp", type=POSITIVE_INT, default=CONVERGE["max_spp"])
+    x.add_argument(f"--{prefix}max-spp", type=POSITIVE_INT, default=CONVERGE["max_spp"],
+                   help="stop adding shards at this many samples per pixel")
     x.add_argument(f"--{prefix}time-budget", type=SECONDS, default=CONVERGE["time_budget_s"],
                    help="seconds")
 
@@ -628,7 +658,8 @@ def _add_scene(sub):
 def _add_render(sub):
     r = sub.add_parser("render", help="render one scene with one backend")
     _scene_args(r)
-    r.add_argument("--backend", required=True)
+    r.add_argument("--backend", required=True, help="a backend name (dropbench settings "
+                   "lists them)")
     r.add_argument("--set", action="append", metavar="KEY=VALUE", help="backend setting")
     r.add_argument("--out", required=True, help="output folder")
     r.set_defaults(fn=cmd_render)
@@ -665,17 +696,21 @@ def _add_bench(sub):
     bp.add_argument("--threshold", type=_number(float, 0, 100, lo_open=True), default=0.2,
                     help="slowdown beyond which a significant change is a regression")
     bp.add_argument("--alpha", type=FRACTION, default=0.01, help="Mann-Whitney significance")
-    bp.add_argument("--rounds", type=POSITIVE_INT, default=9)
-    bp.add_argument("--warmup", type=_number(int, 0, 1000), default=2)
+    bp.add_argument("--rounds", type=POSITIVE_INT, default=9, help="timed rounds per "
+                    "benchmark")
+    bp.add_argument("--warmup", type=_number(int, 0, 1000), default=2, help="untimed rounds "
+                    "first")
     bp.add_argument("-k", help="pytest -k selection of benchmarks")
     bp.add_argument("--heavy", action="store_true", help="include the 10^6-droplet runs")
-    bp.add_argument("--results", default="results/bench")
+    bp.add_argument("--results", default="results/bench", help="where runs and baselines "
+                    "go")
     bp.set_defaults(fn=cmd_bench)
 
 
 def _shard_args(x, shard_spp):
     """What every command that renders GT shards takes (gt, knobs)."""
-    x.add_argument("--shard-spp", type=POSITIVE_INT, default=shard_spp)
+    x.add_argument("--shard-spp", type=POSITIVE_INT, default=shard_spp,
+                   help="samples per pixel of one shard")
     _cluster_args(x, "shards run on them (default: none, one after another here)")
     _gt_set_arg(x)
     _output_args(x)
@@ -697,15 +732,16 @@ def _add_knobs(sub):
     k.add_argument("--sun", default="0.25,0.5,1,2", help="sun angular radii, degrees")
     k.add_argument("--roughness", default="0.005,0.01,0.02,0.05,0.1,0.2", help="GGX alphas")
     k.add_argument("--shards", type=_number(int, 6, 1 << 16, what="at least 6 (three groups "
-                   "of two halves for the median-of-means floor)"), default=KNOBS["shards"])
+                   "of two halves for the median-of-means floor)"), default=KNOBS["shards"],
+                   help="shards per GT")
     _shard_args(k, KNOBS["shard_spp"])
     k.set_defaults(fn=cmd_knobs)
 
 
 def _add_results(sub):
     c = sub.add_parser("compare", help="two images (.npy/.png) or two result folders")
-    c.add_argument("a")
-    c.add_argument("b")
+    c.add_argument("a", help="image (.npy/.png/.exr), render, run, sweep-point or sweep folder")
+    c.add_argument("b", help="the same kind as A: the reference of the metrics")
     c.set_defaults(fn=cmd_compare)
     sp = sub.add_parser("score", help="score any renderer's image against a run's ground "
                         "truth with every droplet metric")
@@ -713,7 +749,7 @@ def _add_results(sub):
     sp.add_argument("image", help="linear .npy or .exr (H x W x 3), or an sRGB .png")
     sp.set_defaults(fn=cmd_score)
     rp = sub.add_parser("report", help="(re)build the HTML report of a run or sweep folder")
-    rp.add_argument("run")
+    rp.add_argument("run", help="a run or sweep folder")
     rp.set_defaults(fn=cmd_report)
     st = sub.add_parser("settings", help="each backend's --set options: default, range, meaning")
     st.add_argument("backend", nargs="?", help="one backend (default: every installed one)")
@@ -732,7 +768,40 @@ def build_parser():
                 _add_knobs, _add_results):
         add(sub)
     _global_flags_anywhere(p)
+    _examples(p)
     return p
+
+
+EXAMPLES = {
+    "doctor": "dropbench doctor",
+    "scene new": "dropbench scene new tire-spray --particles 20000 --out my-spray.toml",
+    "render": "dropbench render tire-spray --backend gl-tess --set lod_px=2 --out out/tess",
+    "run": "dropbench run my-spray.toml --backend gl-tess --backend gl-impostor --gt-spp 256",
+    "demo": "dropbench demo",
+    "sweep": "dropbench sweep tire-spray --grid particles=1000,10000,100000 "
+             "--grid culling=none,cascade --gt-spp 64",
+    "numerics": "dropbench numerics",
+    "numerics solve": "dropbench numerics solve --input cases.csv --output roots.csv",
+    "bench": "dropbench bench --save-baseline   # then, after a change:  dropbench bench "
+             "--compare",
+    "gt": "dropbench gt tire-spray --target 0.99 --workers 2",
+    "knobs": "dropbench knobs close-corner --sun 0.5,1 --roughness 0.01,0.05",
+    "compare": "dropbench compare results/sweep-a results/sweep-b",
+    "score": "dropbench score results/tire-spray-20261214-101500 my-renderer.exr",
+    "report": "dropbench report results/tire-spray-20261214-101500",
+    "settings": "dropbench settings gl-impostor",
+}
+
+
+def _examples(p, path=""):
+    """An example command line under every (sub)command's --help."""
+    for action in p._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sp in action.choices.items():
+                key = f"{path} {name}".strip()
+                if key in EXAMPLES:
+                    sp.epilog = f"example:\n  {EXAMPLES[key]}"
+                _examples(sp, key)
 
 
 def _global_flags_anywhere(p):

@@ -1,6 +1,8 @@
 """`dropbench compare A B`: two images (.npy linear or .png sRGB), two render folders
-(run.json + image.npy), or two run folders (summary.json): the metric table (A against B as
-the reference) and, for runs, the ratio A/B of every timing."""
+(run.json + image.npy), two run or sweep-point folders (summary.json, point.json), or two
+sweeps (sweep.json, matched point by point): the metric table (A against B as the reference)
+and the ratio A/B of every timing; for sweeps also each backend's geometric-mean frame-time
+ratio over the points both hold."""
 from __future__ import annotations
 
 import json
@@ -14,18 +16,29 @@ from .images import read_linear
 
 
 def _renders(path: Path) -> dict:
-    """backend -> render folder, for a render folder or a run folder."""
+    """backend -> render folder, for a render, run or sweep-point folder."""
     if (path / "run.json").exists():
         r = _json(path / "run.json")
         return {r.get("backend", path.name): path}
     from .report import read_summary
-    _, s = read_summary(path, ("summary.json",))
+    name, s = read_summary(path, ("summary.json", "point.json"))
+    point, pdir = (s["point"], path / s["point"].get("dir", ".")) if name == "summary.json" \
+        else (s, path)
     try:
-        pdir = path / s["point"].get("dir", ".")
-        return {n: pdir / e["dir"] for n, e in s["point"]["entries"].items()
-                if e["status"] == "ok"}
+        return {n: pdir / e["dir"] for n, e in point["entries"].items() if e["status"] == "ok"}
     except (KeyError, TypeError, AttributeError):
-        raise InputError("compare", f"{path / 'summary.json'} is damaged; re-run to rewrite "
+        raise InputError("compare", f"{path / name} is damaged; re-run to rewrite it") from None
+
+
+def _sweep_points(path: Path) -> dict | None:
+    """point folder name -> folder, for a sweep folder; None for anything else."""
+    if not (path / "sweep.json").exists():
+        return None
+    doc = _json(path / "sweep.json")
+    try:
+        return {Path(p["dir"]).name: path / p["dir"] for p in doc["points"]}
+    except (KeyError, TypeError):
+        raise InputError("compare", f"{path / 'sweep.json'} is damaged; re-run to rewrite "
                          "it") from None
 
 
@@ -71,7 +84,16 @@ def compare_paths(a, b) -> dict:
         if ia.shape != ib.shape:
             raise InputError("compare", f"image shapes differ: {ia.shape} vs {ib.shape}")
         return {"images": [str(pa), str(pb)], "metrics": metrics.compare(ia, ib)}
-    ra, rb = _renders(pa), _renders(pb)
+    sa, sb = _sweep_points(pa), _sweep_points(pb)
+    if (sa is None) != (sb is None):
+        raise InputError("compare", "compare a sweep with a sweep (or a point folder with "
+                         f"a point folder): {pa if sa is not None else pb} is a sweep")
+    if sa is not None:
+        return _compare_sweeps(pa, pb, sa, sb)
+    return {"a": str(pa), "b": str(pb), "pairs": _pairs(_renders(pa), _renders(pb))}
+
+
+def _pairs(ra: dict, rb: dict) -> dict:
     common = sorted(set(ra) & set(rb))
     if not common and len(ra) == len(rb) == 1:
         common = [(next(iter(ra)), next(iter(rb)))]
@@ -81,7 +103,29 @@ def compare_paths(a, b) -> dict:
         pairs[ka if ka == kb else f"{ka} vs {kb}"] = _pair(ra[ka], rb[kb])
     if not pairs:
         raise InputError("compare", "the two folders share no backend")
-    return {"a": str(pa), "b": str(pb), "pairs": pairs}
+    return pairs
+
+
+def _compare_sweeps(pa, pb, sa: dict, sb: dict) -> dict:
+    common = [k for k in sa if k in sb]
+    if not common:
+        raise InputError("compare", f"the sweeps share no point (A: {', '.join(sa)}; B: "
+                         f"{', '.join(sb)})")
+    points, ratios = {}, {}
+    for k in common:
+        try:
+            points[k] = _pairs(_renders(sa[k]), _renders(sb[k]))
+        except InputError:          # no backend finished in both: say so, go on
+            points[k] = {}
+        for name, p in points[k].items():
+            if "frame_ms" in p["ratios"]:
+                ratios.setdefault(name, []).append(p["ratios"]["frame_ms"])
+    summary = {n: {"points": len(r), "frame_ms_geomean_ratio": float(np.exp(np.mean(np.log(r)))),
+                   "min_ssim": min(points[k][n]["metrics"]["ssim"] for k in common
+                                   if n in points[k])}
+               for n, r in ratios.items()}
+    return {"a": str(pa), "b": str(pb), "points": points, "backends": summary,
+            "only_in_a": [k for k in sa if k not in sb], "only_in_b": [k for k in sb if k not in sa]}
 
 
 def format_comparison(res: dict) -> str:
@@ -92,10 +136,24 @@ def format_comparison(res: dict) -> str:
     if "images" in res:
         return f"{res['images'][0]} vs {res['images'][1]}: {m(res['metrics'])}"
     lines = [f"A = {res['a']}, B = {res['b']} (B is the reference)"]
-    for name, p in res["pairs"].items():
-        lines.append(f"{name}: {m(p['metrics'])}")
-        for k, v in p["ratios"].items():
-            lines.append(f"    {k:24s} A/B = {v:.3f}")
-        if p.get("warning"):
-            lines.append(f"    warning: {p['warning']}")
+
+    def pairs(ps, indent=""):
+        for name, p in ps.items():
+            lines.append(f"{indent}{name}: {m(p['metrics'])}")
+            for k, v in p["ratios"].items():
+                lines.append(f"{indent}    {k:24s} A/B = {v:.3f}")
+            if p.get("warning"):
+                lines.append(f"{indent}    warning: {p['warning']}")
+    if "pairs" in res:
+        pairs(res["pairs"])
+        return "\n".join(lines)
+    for k, ps in res["points"].items():
+        lines.append(f"point {k}:" + ("" if ps else " no backend finished in both"))
+        pairs(ps, "  ")
+    for n, b in res["backends"].items():
+        lines.append(f"{n}: frame time A/B {b['frame_ms_geomean_ratio']:.3f} (geometric mean "
+                     f"over {b['points']} points), lowest SSIM {b['min_ssim']:.4f}")
+    for side in ("a", "b"):
+        if res[f"only_in_{side}"]:
+            lines.append(f"only in {side.upper()}: {', '.join(res[f'only_in_{side}'])}")
     return "\n".join(lines)

@@ -37,14 +37,15 @@ def reference_noise(point_dir, gt_entries, conv):
 
 
 def score(img, ref, cov, mask, null, ids, radius, ref_var, floor=None, null_scores=None):
-    """(every metric of img against ref, its SSIM map); the droplet scores are normalised
-    where null and floor scores are given."""
+    """(every metric of img against ref, its maps {'ssim': .., 'flip': .. or None}); the
+    droplet scores are normalised where null and floor scores are given."""
     full, region, smap = metrics.ssim(img, ref, mask)
     fmap = dm.flip_map(img, ref)
     out = {"ssim": full, "ssim_droplets": region, "psnr": metrics.psnr(img, ref),
            "flip": float(fmap.mean()) if fmap is not None else None}
+    maps = {"ssim": smap, "flip": fmap}
     if cov is None:
-        return out, smap
+        return out, maps
     out.update(dm.region_scores(img, ref, cov, smap=smap, fmap=fmap))
     if null is not None:
         out["per_droplet"] = dm.per_droplet(img, ref, null, ids, radius, ref_var)
@@ -52,7 +53,7 @@ def score(img, ref, cov, mask, null, ids, radius, ref_var, floor=None, null_scor
         out["normalised"] = {m: dm.normalise(out.get(m), null_scores.get(m), floor.get(m),
                                              m in dm.LOWER_IS_BETTER) for m in dm.SCORES}
         out["score"] = out["normalised"][HEADLINE]
-    return out, smap
+    return out, maps
 
 
 def reference(point_dir: Path, entries: dict, gt_entries: list, refs: dict, conv=None):
@@ -76,7 +77,7 @@ def reference(point_dir: Path, entries: dict, gt_entries: list, refs: dict, conv
             "n_ref": n_ref, "gt_entries": ok_gt, "refs": ok}
 
 
-def score_against(img, r: dict, floor=None, null_scores=None) -> tuple[dict, np.ndarray]:
+def score_against(img, r: dict, floor=None, null_scores=None) -> tuple[dict, dict]:
     return score(img, r["ref"], r["cov"], r["mask"], r["null"], r["ids"], r["radius"],
                  r["ref_var"], floor, null_scores)
 
@@ -97,8 +98,11 @@ def evaluate(point_dir: Path, entries: dict, gt_entries: list, refs: dict, conv=
     null_scores = score_against(r["null"], r)[0] if r["null"] is not None else None
     for e in entries.values():
         if e["status"] == "ok":
-            e["metrics"], smap = score_against(image(point_dir, e), r, floor, null_scores)
-            output.write_npy(point_dir / e["dir"] / "ssim_map.npy", smap.astype(np.float32))
+            e["metrics"], maps = score_against(image(point_dir, e), r, floor, null_scores)
+            for kind, m in maps.items():          # the report shows both (harness.report)
+                if m is not None:
+                    output.write_npy(point_dir / e["dir"] / f"{kind}_map.npy",
+                                     m.astype(np.float32))
     if r["mask"] is not None:
         output.write_npy(point_dir / "droplet_mask.npy", r["mask"])
     return {"noise_floor": halves, "floor": floor, "null": null_scores,

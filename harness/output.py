@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import io
 import json
+import math
+from pathlib import PurePath
 
 import numpy as np
 
@@ -10,8 +12,25 @@ from scenes import atomic
 
 
 def write_json(path, obj):
-    atomic.write(path, lambda f: f.write(json.dumps(obj, indent=2, sort_keys=True, default=_plain)
-                                    + "\n"), "w")
+    atomic.write(path, lambda f: f.write(dumps(obj, indent=2, sort_keys=True) + "\n"), "w")
+
+
+def dumps(obj, **kw) -> str:
+    """Strict JSON: NaN and Infinity (PSNR of identical images is inf) become null, numpy
+    scalars and arrays plain numbers and lists."""
+    return json.dumps(strict(obj), default=_plain, allow_nan=False, **kw)
+
+
+def strict(o):
+    if isinstance(o, (float, np.floating)) and not math.isfinite(o):
+        return None
+    if isinstance(o, dict):
+        return {k: strict(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [strict(v) for v in o]
+    if isinstance(o, np.ndarray):
+        return strict(o.tolist())
+    return o
 
 
 def write_npy(path, arr):
@@ -46,4 +65,6 @@ def _plain(o):
         return o.tolist()
     if isinstance(o, tuple):
         return list(o)
+    if isinstance(o, PurePath):
+        return str(o)
     raise TypeError(f"not JSON serialisable: {type(o)}")

@@ -21,7 +21,8 @@ from .metrics import tonemap
 def summarize(values) -> dict:
     a = np.asarray(values, np.float64)
     q1, med, q3 = np.percentile(a, [25, 50, 75])
-    return {"median": float(med), "iqr": float(q3 - q1), "min": float(a.min()),
+    return {"median": float(med), "iqr": float(q3 - q1), "q1": float(q1), "q3": float(q3),
+            "min": float(a.min()),
             "max": float(a.max()), "n": int(a.size)}
 
 

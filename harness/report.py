@@ -1,86 +1,113 @@
 """Self-contained HTML reports (images embedded as data URIs, opens offline) for a run (one
-point) or a sweep (many): throughput and error tables, images beside the ground truth with
-SSIM maps, the speed-vs-error plot with its Pareto front, the culling comparison and the
-error split."""
+point) or a sweep (many), from Jinja2 templates (harness/templates): the throughput and error
+table, the charts (harness.charts), and per point one row per backend — its image, |difference|,
+SSIM and FLIP maps with colour scales — that zoom and pan together and flip against the ground
+truth (a little plain JavaScript)."""
 from __future__ import annotations
 
 import base64
-import html
-import io
 import json
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
+from markupsafe import Markup, escape as E
 
-from . import output
+from . import charts, output
 from .metrics import tonemap
 
-E = html.escape
+BOX_PX = 330                   # an image viewer's width in the page (CSS px)
 
 
-def _data_uri(png: bytes) -> str:
-    return "data:image/png;base64," + base64.b64encode(png).decode()
+@lru_cache(maxsize=1)
+def _env():
+    import jinja2
+    env = jinja2.Environment(loader=jinja2.PackageLoader("harness", "templates"),
+                             autoescape=True, undefined=jinja2.StrictUndefined,
+                             trim_blocks=True, lstrip_blocks=True)
+    env.filters["num"] = _num
+    env.filters["uri"] = lambda png: "data:image/png;base64," + base64.b64encode(png).decode()
+    return env
 
 
-def _image_tag(img: np.ndarray, alt: str) -> str:
-    """A linear image, tone-mapped, as an inline <img>."""
-    return _img_tag(output.png_bytes(tonemap(img)), alt)
+def _asset(name) -> Markup:
+    """A file of harness/templates, verbatim (CSS, JS: not templates themselves)."""
+    return Markup(_env().loader.get_source(_env(), name)[0])
 
 
-def _img_tag(png: bytes, alt: str) -> str:
-    return f'<img alt="{E(alt)}" src="{_data_uri(png)}">'
+def _num(x, spec=".4f"):
+    if x is None or (isinstance(x, float) and not np.isfinite(x)):
+        return Markup("&ndash;") if x is None else str(x)
+    return format(x, spec) if isinstance(x, (int, float)) and not isinstance(x, bool) \
+        else str(x)
 
 
-def _ssim_map_png(smap: np.ndarray) -> bytes:
-    from matplotlib import colormaps
-    rgb = colormaps["magma"](np.clip(1 - smap, 0, 1) ** 0.5)[..., :3]   # bright = large error
-    return output.png_bytes(rgb)
+# --- what differs from the defaults ---------------------------------------------------------
+
+@lru_cache(maxsize=None)
+def _defaults(backend: str) -> dict | None:
+    """A backend's declared defaults, or None where it is not installed here."""
+    from backends.base import load_backend
+    try:
+        return {k: o.default for k, o in load_backend(backend).all_options().items()}
+    except Exception:          # noqa: BLE001 - an old record's backend: show every setting
+        return None
 
 
-def _f(x, spec=".4f"):
-    if x is None:
-        return "&ndash;"
-    return format(x, spec) if isinstance(x, (int, float)) else E(str(x))
+def changed_settings(backend: str, settings: dict) -> dict:
+    d = _defaults(backend)
+    if d is None:
+        return dict(settings)
+    return {k: v for k, v in settings.items() if k not in d or d[k] != v}
 
 
-def _settings_label(st: dict, varying=None) -> str:
-    keys = varying if varying is not None else sorted(st)
-    return ", ".join(f"{k}={st[k]}" for k in keys if k in st)
+def _label(name: str, values: dict, all_settings: dict, varying) -> str:
+    """The grid values that reach this backend (a key it has no option for does not) and
+    its settings that differ from the defaults."""
+    from .runs import SCENE_KEYS
+    settings = changed_settings(name, all_settings)
+    shown = {k: values[k] for k in varying if k in values and (
+        k in SCENE_KEYS or k in all_settings or k.startswith(name + "."))}
+    shown.update({k: v for k, v in settings.items() if k not in shown})
+    return ", ".join(f"{k}={v}" for k, v in shown.items())
 
 
-CSS = """body{font-family:sans-serif;margin:2em;max-width:1500px;color:#222}
-table{border-collapse:collapse;margin:0.5em 0}td,th{border:1px solid #ccc;padding:3px 7px;
-text-align:right;font-size:90%}td.l,th.l{text-align:left}.bad{color:#b00}.below{color:#777}
-figure{display:inline-block;margin:0 1em 1em 0;vertical-align:top}
-figure img{width:480px;image-rendering:pixelated}figcaption{font-size:85%;max-width:480px}
-.plot img{width:720px}"""
-
-
-def _entry_rows(points) -> list[dict]:
-    """Flatten (point, backend entry) pairs with everything a table or plot needs."""
+def entry_rows(points, varying=()) -> list[dict]:
+    """One flat row per (point, backend entry) with everything a table or chart needs."""
     rows = []
     for p in points:
-        floor = (p.get("noise_floor") or {})
+        floor = p.get("noise_floor") or {}
+        values = p.get("values") or {}
         for name, e in p["entries"].items():
+            st = e.get("settings") or {}
             r = {"point": p, "backend": name, "entry": e, "status": e["status"],
-                 "floor": floor}
+                 "reason": e.get("reason", ""), "floor": floor, "values": values,
+                 "scene_id": (e.get("scene") or {}).get("id") or p["scene"].get("id"),
+                 "settings": st, "label": _label(name, values, st, varying),
+                 "shared_from": e.get("shared_from"), "point_title": point_title(p)}
             if e["status"] == "ok":
                 m = e.get("metrics") or {}
                 pd = m.get("per_droplet") or {}
+                c = e.get("counts") or {}
+                fl = floor.get("ssim_droplets")
                 r.update(frame_ms=e.get("frame_ms"), iqr=e.get("frame_ms_iqr"),
                          dps=e.get("droplets_per_s"), ssim=m.get("ssim"),
                          ssim_d=m.get("ssim_droplets"), psnr=m.get("psnr"), flip=m.get("flip"),
                          score=m.get("score"), ssim_cov=m.get("ssim_cov"),
                          ssim_covered=m.get("ssim_covered"), flip_cov=m.get("flip_cov"),
                          ratio=m.get("radiance_ratio"), pd_median=pd.get("median"),
-                         pd_p90=pd.get("p90"), pd_n=pd.get("droplets"),
-                         counts=e.get("counts", {}), settings=e.get("settings", {}),
-                         device=e.get("device", ""))
+                         pd_p90=pd.get("p90"), pd_n=pd.get("droplets"), counts=c,
+                         device=e.get("device", ""), primitives=c.get("primitives"),
+                         layers=c.get("layers_used"), floor_d=fl,
+                         droplets=(e.get("scene") or {}).get("droplets", c.get("droplets")),
+                         below_floor=fl is not None and m.get("ssim_droplets") is not None
+                         and m["ssim_droplets"] >= fl,
+                         unconverged=not (p.get("gt_status") or {}).get("converged", True))
             rows.append(r)
     return rows
 
 
-SCORE_TEXT = (
+SCORE_TEXT = Markup(
     "<p><b>Read the droplet score first.</b> It is the coverage-weighted droplet SSIM S (the "
     "SSIM map averaged with the ground truth's droplet coverage as weights) normalised as "
     "(S &minus; S<sub>null</sub>) / (S<sub>floor</sub> &minus; S<sub>null</sub>): 0 = no "
@@ -92,228 +119,77 @@ SCORE_TEXT = (
     "coverage-weighted FLIP (lower is better), droplet radiance GL/GT, and the per-droplet "
     "error: each visible droplet's added luminance over its footprint (image minus the null "
     "image) against the reference's, median and 90th percentile of the relative error (the "
-    "null image scores 1). Frame SSIM, the old dilated-region SSIM, PSNR and FLIP are the "
-    "whole-image figures.</p>")
+    "null image scores 1). Frame SSIM, the dilated-region SSIM (grey: at or above the "
+    "reference's own half-against-half floor), PSNR and FLIP are the whole-image figures.</p>")
 
 
-def _table(rows, varying) -> str:
-    head = ("<tr><th class=l>backend</th><th class=l>settings</th><th>droplets</th>"
-            "<th>frame ms (median)</th><th>IQR</th><th>droplets/s</th>"
-            "<th>droplet score</th><th>SSIM cov</th><th>SSIM covered</th><th>FLIP cov</th>"
-            "<th>radiance GL/GT</th><th>per-droplet error median / p90 (n)</th>"
-            "<th>SSIM frame</th><th>SSIM region</th><th>PSNR dB</th><th>FLIP</th>"
-            "<th>GT floor (half vs half)</th><th>primitives</th><th>layers</th>"
-            "<th class=l>device</th></tr>")
-    body = []
-    for r in rows:
-        pt = r["point"]
-        n = (r["entry"].get("scene") or {}).get("droplets")
-        if r["status"] != "ok":
-            body.append(f"<tr><td class=l>{E(r['backend'])}</td><td class=\"l bad\" "
-                        f"colspan=19>{E(r['status'])}: {E(r['entry'].get('reason', ''))}"
-                        "</td></tr>")
-            continue
-        fl = r["floor"].get("ssim_droplets")
-        below = fl is not None and r["ssim_d"] is not None and r["ssim_d"] >= fl
-        cls = ' class="below" title="within the GT noise floor"' if below else ""
-        unconv = not (pt.get("gt_status") or {}).get("converged", True)
-        fl_cell = f"{_f(fl)}{' (not converged)' if unconv else ''}"
-        c = r["counts"]
-        label = _settings_label({**pt.get("values", {}), **r["settings"]}, varying)
-        pd = (f"{_f(r['pd_median'], '.3f')} / {_f(r['pd_p90'], '.3f')} ({r['pd_n']})"
-              if r.get("pd_n") else "&ndash;")
-        body.append(
-            f"<tr><td class=l>{E(r['backend'])}</td><td class=l>{E(label)}</td>"
-            f"<td>{E(str(n if n is not None else c.get('droplets', '')))}</td>"
-            f"<td>{_f(r['frame_ms'], '.1f')}</td><td>{_f(r['iqr'], '.1f')}</td>"
-            f"<td>{_f(r['dps'], '.3g')}</td><td><b>{_f(r.get('score'), '.3f')}</b></td>"
-            f"<td>{_f(r.get('ssim_cov'))}</td><td>{_f(r.get('ssim_covered'))}</td>"
-            f"<td>{_f(r.get('flip_cov'))}</td><td>{_f(r.get('ratio'), '.3f')}</td>"
-            f"<td>{pd}</td><td>{_f(r['ssim'])}</td>"
-            f"<td{cls}>{_f(r['ssim_d'])}</td><td>{_f(r['psnr'], '.2f')}</td>"
-            f"<td>{_f(r['flip'])}</td><td>{fl_cell}</td><td>{_f(c.get('primitives'), 'd')}</td>"
-            f"<td>{_f(c.get('layers_used'), 'd')}</td><td class=l>{E(r['device'])}</td></tr>")
-    return f"<table>{head}{''.join(body)}</table>"
+def _table(rows) -> dict:
+    """The rows, and the device once when every ok row shares it (else a column)."""
+    devices = {r["device"] for r in rows if r["status"] == "ok"}
+    return {"rows": rows, "device": devices.pop() if len(devices) == 1 else None}
 
 
-def _baselines(points) -> str:
+def _baselines(points) -> list[dict]:
     """The two ends every droplet score is normalised between, per point."""
     out = []
     for p in points:
         nl, fl = p.get("null") or {}, p.get("floor") or {}
         if not nl and not fl:
             continue
-        cells = "".join(f"<td>{_f(nl.get(m))}</td><td>{_f(fl.get(m))}</td>"
-                        for m in ("ssim_cov", "ssim_covered", "flip_cov"))
-        pdn = (nl.get("per_droplet") or {}).get("median")
         room = (None if fl.get("ssim_cov") is None or nl.get("ssim_cov") is None
                 else fl["ssim_cov"] - nl["ssim_cov"])
-        low = ' class="bad" title="the reference barely tells droplets from none: the score ' \
-              'is mostly noise"' if room is not None and room < 0.05 else ""
-        out.append(f"<tr><td class=l>{E(point_title(p))}</td>{cells}<td>{_f(pdn, '.3f')}</td>"
-                   f"<td{low}>{_f(room, '.3f')}</td></tr>")
-    if not out:
-        return ""
-    return ("<table><tr><th class=l>point</th><th>SSIM cov: null</th><th>floor</th>"
-            "<th>SSIM covered: null</th><th>floor</th><th>FLIP cov: null</th><th>floor</th>"
-            "<th>per-droplet error of the null</th><th>headroom (floor &minus; null)</th>"
-            "</tr>" + "".join(out) + "</table>")
+        out.append({"title": point_title(p), "room": room,
+                    "low": room is not None and room < 0.05,
+                    "cells": [d.get(m) for m in ("ssim_cov", "ssim_covered", "flip_cov")
+                              for d in (nl, fl)],
+                    "null_pd": (nl.get("per_droplet") or {}).get("median")})
+    return out
 
 
-def _per_droplet_bins(rows) -> str:
-    sel = [r for r in rows if r["status"] == "ok" and r.get("pd_n")]
-    if not sel:
-        return ""
+def _bins(rows) -> dict:
     from .droplet_metrics import BIN_NAMES
-    head = "".join(f"<th>{E(b)}</th>" for b in BIN_NAMES)
+    sel = [r for r in rows if r["status"] == "ok" and r.get("pd_n")]
+    return {"names": BIN_NAMES, "rows": [
+        {"backend": r["backend"], "point": point_title(r["point"]),
+         "cells": [r["entry"]["metrics"]["per_droplet"]["bins"][b] for b in BIN_NAMES]}
+        for r in sel]}
+
+
+def _culling(rows) -> list[dict]:
     out = []
-    for r in sel:
-        bins = r["entry"]["metrics"]["per_droplet"]["bins"]
-        cells = "".join(
-            f"<td>{_f(bins[b]['median'], '.3f')} / {_f(bins[b]['p90'], '.3f')} "
-            f"({bins[b]['droplets']})</td>" for b in BIN_NAMES)
-        out.append(f"<tr><td class=l>{E(r['backend'])}</td><td class=l>"
-                   f"{E(point_title(r['point']))}</td>{cells}</tr>")
-    return ("<h3>Per-droplet error by projected radius (median / p90 of the relative error, "
-            "droplets)</h3><table><tr><th class=l>backend</th><th class=l>point</th>" + head
-            + "</tr>" + "".join(out) + "</table>")
+    for r in rows:
+        passes = r.get("counts", {}).get("culling_passes") if r["status"] == "ok" else None
+        if passes and "culling" in r["settings"]:
+            keys = ("culling", "peel_layers", "small_px")
+            cfg = {**{k: r["settings"][k] for k in keys if k in r["settings"]}}
+            label = ", ".join([*(f"{k}={v}" for k, v in cfg.items()),
+                               *([r["label"]] if r["label"] else [])])
+            out.append({"backend": r["backend"], "label": label, "frame_ms": r["frame_ms"],
+                        "passes": "; ".join(f"{q['name']}: {q['kept']} / {q['culled']}"
+                                            for q in passes)})
+    return out
 
 
-def pareto(points_xy):
-    """Indices of the points no other point beats on both (lower x, higher y)."""
-    idx = sorted(range(len(points_xy)), key=lambda i: (points_xy[i][0], -points_xy[i][1]))
-    front, best = [], -np.inf
-    for i in idx:
-        if points_xy[i][1] > best:
-            front.append(i)
-            best = points_xy[i][1]
-    return front
-
-
-def _plot(rows) -> str:
-    key = "score" if any(r.get("score") is not None for r in rows) else "ssim_d"
-    pts = [r for r in rows if r["status"] == "ok" and r.get(key) is not None
-           and r.get("frame_ms")]
-    if not pts:
-        return "<p>No speed-vs-error plot: no entry has both a frame time and a GT metric.</p>"
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(figsize=(8, 4.5), dpi=100)
-    for b in sorted({r["backend"] for r in pts}):
-        sel = [r for r in pts if r["backend"] == b]
-        ax.scatter([r["frame_ms"] for r in sel], [r[key] for r in sel], label=b, s=28)
-    xy = [(r["frame_ms"], r[key]) for r in pts]
-    front = pareto(xy)
-    ax.plot([xy[i][0] for i in front], [xy[i][1] for i in front], "k--", lw=1,
-            label="Pareto front")
-    if key == "score":
-        ax.axhline(1.0, color="gray", lw=1, ls=":", label="reference floor (1)")
-        ax.axhline(0.0, color="#b00", lw=1, ls=":", label="no droplets drawn (0)")
-    else:
-        floors = [r["floor"].get("ssim_droplets") for r in pts
-                  if r["floor"].get("ssim_droplets")]
-        if floors:
-            ax.axhline(float(np.median(floors)), color="gray", lw=1, ls=":",
-                       label="GT noise floor (median)")
-    ax.set_xscale("log")
-    ax.margins(x=0.15, y=0.15)
-    ax.set_xlabel("frame time, ms (median)")
-    ax.set_ylabel("droplet score (normalised SSIM cov)" if key == "score" else
-                  "droplet-region SSIM vs ground truth")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png")
-    plt.close(fig)
-    return f'<div class=plot>{_img_tag(buf.getvalue(), "speed vs error")}</div>'
-
-
-def _culling(rows) -> str:
-    sel = [r for r in rows if r["status"] == "ok" and "culling" in r.get("settings", {})
-           and r["counts"].get("culling_passes")]
-    if not sel:
-        return ""
-    out = ["<h2>Culling</h2><table><tr><th class=l>backend</th><th class=l>settings</th>"
-           "<th>frame ms</th><th class=l>kept / culled per pass</th></tr>"]
-    for r in sel:
-        passes = "; ".join(f"{p['name']}: {p['kept']} / {p['culled']}"
-                           for p in r["counts"]["culling_passes"])
-        out.append(f"<tr><td class=l>{E(r['backend'])}</td><td class=l>"
-                   f"{E(_settings_label(r['settings'], ['culling', 'peel_layers', 'small_px']))}"
-                   f"</td><td>{_f(r['frame_ms'], '.1f')}</td><td class=l>{E(passes)}</td></tr>")
-    return "".join(out) + "</table>"
-
-
-SPLIT_LABELS = {"tessellation": "tessellation", "coverage": "sub-pixel coverage",
-                "local_scene": "local scene in refraction/reflection",
-                "droplet_droplet": "light between droplets",
-                "model_and_glints": "shading model + sun glints", "gt_noise": "GT noise"}
-
-
-def _error_split(points) -> str:
+def _split(points) -> dict | None:
     from .evaluate import SPLIT_PARTS
-    bars, rows = [], []
+    bars = []
     for p in points:
-        split = p.get("error_split")
-        if not split:
-            continue
-        for name, parts in split["entries"].items():
-            label = f"{name} @ {point_title(p)}" if len(points) > 1 else name
-            bars.append((label, parts))
-            rows.append(f"<tr><td class=l>{E(label)}</td><td>{_f(parts['total'])}</td>"
-                        + "".join(f"<td>{_f(parts[k])}</td>" for k in SPLIT_PARTS) + "</tr>")
-    if not rows:
-        return ("<h2>Error split</h2><p>No error split: it needs a ground truth, gl-impostor "
-                "and the ablation references (run without --no-ablation).</p>")
+        for name, parts in ((p.get("error_split") or {}).get("entries") or {}).items():
+            bars.append((f"{name} @ {point_title(p)}" if len(points) > 1 else name, parts))
+    if not bars:
+        return None
     refs = next(p["error_split"]["references"] for p in points if p.get("error_split"))
-    text = ("<h2>Error split (1 &minus; SSIM cov), by ablation</h2><p>Each part is the score "
-            "gained by removing one cause: <i>tessellation</i> gl-impostor (exact spheres) "
-            "against this backend; <i>sub-pixel coverage</i> gl-impostor at supersample 8 "
-            "against gl-impostor; <i>local scene</i> scoring that image against a ground truth "
-            "whose droplets do not see the occluders (<code>ablation=envonly</code>) instead "
-            "of the full one; <i>light between droplets</i> against one whose droplets see "
-            "only the sky (<code>isolated</code>); <i>GT noise</i> 1 &minus; the reference's "
-            "predicted floor; <i>shading model + sun glints</i> what is left. The parts sum to "
-            f"the total. References: {E(', '.join(f'{k}: {v}' for k, v in refs.items()))}.</p>")
-    head = ("<table><tr><th class=l>backend</th><th>total</th>"
-            + "".join(f"<th>{E(SPLIT_LABELS[k])}</th>" for k in SPLIT_PARTS) + "</tr>")
-    return text + _split_plot(bars) + head + "".join(rows) + "</table>"
+    return {"chart": charts.error_split(bars), "parts": SPLIT_PARTS,
+            "labels": charts.SPLIT_LABELS, "rows": [{"label": b, "parts": v} for b, v in bars],
+            "references": ", ".join(f"{k}: {v}" for k, v in refs.items())}
 
 
-def _split_plot(bars) -> str:
-    from .evaluate import SPLIT_PARTS
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(figsize=(10, 1.6 + 0.45 * len(bars)), dpi=100)
-    y = np.arange(len(bars))
-    pos, neg = np.zeros(len(bars)), np.zeros(len(bars))
-    for k in SPLIT_PARTS:
-        v = np.array([b[1][k] for b in bars], float)
-        left = np.where(v >= 0, pos, neg)
-        ax.barh(y, v, left=left, label=SPLIT_LABELS[k], height=0.6)
-        pos += np.maximum(v, 0)
-        neg += np.minimum(v, 0)
-    ax.scatter([b[1]["total"] for b in bars], y, color="k", marker="|", s=200, zorder=3,
-               label="total")
-    ax.set_yticks(y, [b[0] for b in bars], fontsize=8)
-    ax.axvline(0, color="gray", lw=0.8)
-    ax.set_xlabel("1 - SSIM cov (parts; a negative part is a cause that helped)")
-    ax.legend(fontsize=8, loc="center left", bbox_to_anchor=(1.01, 0.5))
-    fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", bbox_inches="tight")
-    plt.close(fig)
-    return f'<div class=plot>{_img_tag(buf.getvalue(), "error split")}</div>'
-
-
-def gt_sentence(p) -> str:
+def gt_sentence(p) -> Markup:
     """What the reference is and whether it converged, in one paragraph."""
     floor, st = p.get("noise_floor") or {}, p.get("gt_status")
+    title = f"{E(point_title(p))}: " if p.get("values") else ""
     if st is None:
-        return "<p>No ground truth: errors are not measured.</p>"
+        return Markup(f"{title}no ground truth: errors are not measured.")
     used = st.get("estimator_used", st.get("estimator"))
     how = (f"median-of-means of {st.get('shards')} shards (biased, firefly-robust; its "
            f"droplet radiance is {100 * st['mom_bias']:+.1f} % off the mean)"
@@ -326,10 +202,10 @@ def gt_sentence(p) -> str:
     state = ("converged" if st["converged"] else
              '<b class=bad>NOT converged</b> (errors near its floor measure its noise)')
     note = f" <b class=bad>{E(st['estimator_note'])}</b>." if st.get("estimator_note") else ""
-    return (f"<p>Ground truth: {st.get('spp')} spp, {how}{took}.{note} Noise floor (half "
-            f"against half) SSIM frame {_f(floor.get('ssim'))}, droplet region "
-            f"{_f(floor.get('ssim_droplets'))} against the target "
-            f"{_f(st.get('target'), '.3g')}: {state}.</p>")
+    return Markup(f"{title}Ground truth: {st.get('spp')} spp, {how}{took}.{note} Noise floor "
+                  f"(half against half) SSIM frame {_num(floor.get('ssim'))}, droplet region "
+                  f"{_num(floor.get('ssim_droplets'))} against the target "
+                  f"{_num(st.get('target'), '.3g')}: {state}.")
 
 
 def point_title(p) -> str:
@@ -337,82 +213,117 @@ def point_title(p) -> str:
     return ", ".join(f"{k}={v[k]}" for k in sorted(v)) or p["scene"].get("id", "")
 
 
-def _images(point, base: Path) -> str:
-    """base: the folder that holds the point's folder (point['dir'] is relative to it)."""
-    figs = []
+# --- images and their maps ------------------------------------------------------------------
+
+def _colour_png(values, cmap, lo, hi, curve=lambda t: t) -> bytes:
+    from matplotlib import colormaps
+    t = curve(np.clip((np.asarray(values, np.float64) - lo) / (hi - lo), 0, 1))
+    return output.png_bytes(colormaps[cmap](t)[..., :3])
+
+
+def _colour_bar(cmap, lo, hi, ticks, curve=lambda t: t) -> dict:
+    """A CSS gradient of the colour map and tick positions (%) for the given values."""
+    from matplotlib import colormaps
+    cm = colormaps[cmap]
+    stops = ", ".join(f"rgb({', '.join(str(int(255 * c)) for c in cm(t)[:3])}) {100 * t:.0f}%"
+                      for t in np.linspace(0, 1, 11))
+    return {"gradient": f"linear-gradient(to right, {stops})",
+            "ticks": [(round(100 * curve((v - lo) / (hi - lo)), 1), f"{v:g}") for v in ticks]}
+
+
+def _picture(png: bytes, shape) -> dict:
+    return {"png": png, "w": int(shape[1]), "h": int(shape[0])}
+
+
+def _nice_ceiling(x: float) -> float:
+    """The smallest of 1, 2, 5 x 10^k at or above x."""
+    k = 10 ** np.floor(np.log10(max(x, 1e-6)))
+    return float(next(m * k for m in (1, 2, 5, 10) if m * k >= x))
+
+
+SQRT = np.sqrt                 # 1 - SSIM is mostly small: a square-root scale shows it
+
+
+def _point_images(point, base: Path, gt_id: str, is_open: bool) -> dict:
     pdir = Path(base) / point.get("dir", ".")
     gts = [g for g in point.get("gt_entries", []) if g["status"] == "ok"]
-    if gts:
-        img = np.load(pdir / gts[0]["dir"] / "image.npy")
-        figs.append(f"<figure>{_image_tag(img, 'ground truth')}<figcaption>"
-                    f"<b>ground truth</b> ({E(gts[0].get('device', ''))}, "
-                    f"spp {gts[0]['settings'].get('spp')}"
-                    f"{', %d shards' % gts[0]['shards'] if gts[0].get('shards') else ''}"
-                    f"{', cached' if gts[0].get('cache_hit') else ''})</figcaption></figure>")
+    gt_img = np.load(pdir / gts[0]["dir"] / "image.npy") if gts else None
+    out = {"title": point_title(point), "open": is_open, "gt_id": gt_id, "gt": None, "rows": []}
+    if gt_img is not None:
+        g = gts[0]
+        shards = (f", {g['shards']} shards ({g.get('cached_shards', 0)} from the cache)"
+                  if g.get("shards") else "")
+        out["gt"] = {"image": _picture(output.png_bytes(tonemap(gt_img)), gt_img.shape),
+                     "caption": f"{g.get('device', '')}, {g['settings'].get('spp')} spp"
+                                f"{shards}{', cached' if g.get('cache_hit') else ''}"}
+    loaded = {}
     for name, e in point["entries"].items():
-        if e["status"] != "ok":
-            continue
-        d = pdir / e["dir"]
-        img = np.load(d / "image.npy")
+        if e["status"] == "ok" and (pdir / e["dir"] / "image.npy").exists():
+            loaded[name] = (pdir / e["dir"], e, np.load(pdir / e["dir"] / "image.npy"))
+    diffs = {n: np.abs(tonemap(img) - tonemap(gt_img)).mean(axis=-1)
+             for n, (_, _, img) in loaded.items()
+             if gt_img is not None and img.shape == gt_img.shape}
+    dmax = _nice_ceiling(max([float(np.percentile(d, 99.5)) for d in diffs.values()] + [0.02]))
+    for name, (d, e, img) in loaded.items():
+        m = e.get("metrics") or {}
         stages = ", ".join(f"{k} {v:.1f}" for k, v in e.get("stages_ms", {}).items())
-        figs.append(f"<figure>{_image_tag(img, name)}<figcaption><b>{E(name)}"
-                    f"</b> &mdash; stage medians (ms): {E(stages)}</figcaption></figure>")
+        maps = []
+        if name in diffs:
+            maps.append({"name": "|difference|", "caption": f"scale 0 to {dmax:g}",
+                         "image": _picture(_colour_png(diffs[name], "viridis", 0, dmax),
+                                           img.shape),
+                         "bar": _colour_bar("viridis", 0, dmax, (0, dmax / 2, dmax))})
         if (d / "ssim_map.npy").exists():
-            m = e.get("metrics", {})
-            figs.append(f"<figure>{_img_tag(_ssim_map_png(np.load(d / 'ssim_map.npy')), name)}"
-                        f"<figcaption>{E(name)}: 1 - SSIM map (bright = error); SSIM "
-                        f"{_f(m.get('ssim'))}, droplets {_f(m.get('ssim_droplets'))}"
-                        "</figcaption></figure>")
-    return "".join(figs)
+            maps.append({"name": "1 − SSIM", "caption": f"SSIM {_num(m.get('ssim'))}, "
+                         f"droplet region {_num(m.get('ssim_droplets'))}",
+                         "image": _picture(_colour_png(1 - np.load(d / "ssim_map.npy"),
+                                                       "magma", 0, 1, SQRT), img.shape),
+                         "bar": _colour_bar("magma", 0, 1, (0, 0.01, 0.1, 0.3, 0.6, 1), SQRT)})
+        if (d / "flip_map.npy").exists():
+            maps.append({"name": "FLIP", "caption": f"mean {_num(m.get('flip'))}",
+                         "image": _picture(_colour_png(np.load(d / "flip_map.npy"), "magma",
+                                                       0, 1), img.shape),
+                         "bar": _colour_bar("magma", 0, 1, (0, 0.25, 0.5, 0.75, 1))})
+        out["rows"].append({"backend": name, "maps": maps,
+                            "caption": f"{_num(e.get('frame_ms'), '.1f')} ms; stages (ms): "
+                                       f"{stages}",
+                            "image": _picture(output.png_bytes(tonemap(img)), img.shape)})
+    return out
 
 
-def _page(title, intro, sections) -> str:
-    return (f"<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>"
-            f"{E(title)}</title><style>{CSS}</style></head><body><h1>{E(title)}</h1>{intro}"
-            + "".join(sections) + "</body></html>\n")
+# --- pages -----------------------------------------------------------------------------------
 
-
-def _intro(summary) -> str:
-    sc, m = summary["scene"], summary["machine"]
-    return (f"<p>Scene <code>{E(sc['id'])}</code>: {sc['droplets']} droplets, "
-            f"{sc['resolution'][0]}&times;{sc['resolution'][1]} px. Machine: {E(m['cpu'])}, "
-            f"{m['cores']} cores, {m['memory_gib']} GiB. Every speed figure holds for its "
-            "device only. SSIM is computed on one tone map (exposure 1, sRGB) over the full "
-            "frame and over the droplet region (pixels droplets cover, dilated 2 px); a grey "
-            "droplet SSIM is at or above the ground truth's own noise floor (two seeds, or two "
-            "halves of its shards): an error below what the reference can resolve.</p>")
+def _render(title: str, summary: dict, points: list, base: Path, grid=None) -> str:
+    varying = sorted(grid or {})
+    rows = entry_rows(points, varying)
+    key = "score" if any(r.get("score") is not None for r in rows) else "ssim_d"
+    unconv = sum(not (p.get("gt_status") or {}).get("converged", True) for p in points)
+    ctx = {"title": title, "css": _asset("report.css"), "js": _asset("report.js"),
+           "scene": summary["scene"], "machine": summary["machine"],
+           "source": summary.get("source"), "grid": grid, "n_points": len(points),
+           "unconverged": unconv, "score_text": SCORE_TEXT, "table": _table(rows),
+           "baselines": _baselines(points), "bins": _bins(rows),
+           "gt_sentences": [gt_sentence(p) for p in points],
+           "charts": {"speed": charts.speed_error(rows, key), "scaling": charts.scaling(rows),
+                      "culling": charts.culling_speedup(rows, varying),
+                      "bins": charts.radius_bins(rows)},
+           "culling": _culling(rows), "split": _split(points), "box": BOX_PX,
+           "images": [_point_images(p, base, f"gt-{i}", i == len(points) - 1)
+                      for i, p in enumerate(points)]}
+    return _env().get_template("report.html.j2").render(ctx)
 
 
 def write_run(run_dir: Path, summary: dict) -> Path:
-    p = summary["point"]
-    rows = _entry_rows([p])
-    sections = ["<h2>Throughput and error</h2>", SCORE_TEXT, _table(rows, None),
-                _baselines([p]), _per_droplet_bins(rows), gt_sentence(p),
-                "<h2>Speed against error</h2>", _plot(rows), _culling(rows), _error_split([p]),
-                "<h2>Images</h2><p>Tone-mapped linear RGB.</p>", _images(p, run_dir)]
     path = Path(run_dir) / "report.html"
-    output.write_text(path, _page(f"dropbench run: {summary['scene']['name']}",
-                                  _intro(summary), sections))
+    output.write_text(path, _render(f"dropbench run: {summary['scene']['name']}", summary,
+                                    [summary["point"]], Path(run_dir)))
     return path
 
 
 def write_sweep(sweep_dir: Path, summary: dict) -> Path:
-    points = summary["points"]
-    rows = _entry_rows(points)
-    varying = sorted(summary["grid"])
-    unconv = sum(not (p.get("gt_status") or {}).get("converged", True) for p in points)
-    note = (f" <b class=bad>{unconv} of them have a ground truth that did NOT converge</b> "
-            "(floor below its target, marked in the table)." if unconv else "")
-    sections = [f"<p>Grid: {E(json.dumps(summary['grid']))}; {len(points)} points.{note}</p>",
-                "<h2>Speed against error</h2>", _plot(rows), "<h2>All points</h2>",
-                SCORE_TEXT, _table(rows, varying), _baselines(points),
-                _per_droplet_bins(rows), _culling(rows), _error_split(points)]
-    if points:
-        sections += [f"<h2>Images of the last point ({E(point_title(points[-1]))})</h2>",
-                     _images(points[-1], sweep_dir)]
     path = Path(sweep_dir) / "report.html"
-    output.write_text(path, _page(f"dropbench sweep: {summary['scene']['name']}",
-                                  _intro(summary), sections))
+    output.write_text(path, _render(f"dropbench sweep: {summary['scene']['name']}", summary,
+                                    summary["points"], Path(sweep_dir), summary["grid"]))
     return path
 
 

@@ -32,7 +32,8 @@ def rows(points: list[dict]) -> list[dict]:
         for name, e in p.get("entries", {}).items():
             row = {**base, "backend": name, "status": e.get("status"),
                    "reason": e.get("reason", ""), "device": e.get("device", ""),
-                   "cache_hit": bool(e.get("cache_hit", False))}
+                   "cache_hit": bool(e.get("cache_hit", False)),
+                   "shared_from": e.get("shared_from", "")}     # a render of another point
             row.update({f"set.{k}": v for k, v in (e.get("settings") or {}).items()
                         if _scalar(v)})
             row.update({f"metric.{k}": v for k, v in (e.get("metrics") or {}).items()

@@ -7,6 +7,8 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+import os
+import shutil
 import sys
 from pathlib import Path
 
@@ -129,19 +131,26 @@ def reference_jobs(gt: dict, conv: dict | None, settings: dict, ablation: bool) 
     return jobs
 
 
+def finished(old: dict | None) -> bool:
+    """A point record whose every render succeeded: resuming keeps it as it is."""
+    return old is not None and all(e["status"] == "ok" for e in
+                                   [*old["entries"].values(), *old.get("gt_entries", []),
+                                    *old.get("references", {}).values()])
+
+
 def run_point(ref: dict, settings: dict, point_dir: Path, gt: dict | None,
               timeout_s: float = isolate.TIMEOUT_S, progress=None, client=None, config=None,
-              old: dict | None = None, ablation: bool = True) -> dict:
+              old: dict | None = None, ablation: bool = True, borrowed=()) -> dict:
     """ref: the frozen scene (scene_ref); settings: backend -> settings dict;
     gt: None, {'spp': .., 'seeds': [0, 1], ...} (fixed spp, two seeds) or {'target': ..,
     'estimator': .., 'shard_spp': .., 'max_spp': .., 'time_budget_s': .., ...} (converging,
     its shards on the dask `client` if one is given). With a GT the point also renders the
     null image and (ablation) the error split's references. `old`: this point's earlier
-    record (claim): its ok entries are kept, its failed ones rendered again."""
+    record (claim): its ok entries are kept, its failed ones rendered again. `borrowed`:
+    backends another point of the sweep renders with the same scene and settings (attach
+    adds them here afterwards)."""
     point_dir = Path(point_dir)
-    if old is not None and all(e["status"] == "ok" for e in
-                               [*old["entries"].values(), *old.get("gt_entries", []),
-                                *old.get("references", {}).values()]):
+    if finished(old):
         return old
 
     def job(backend, st, sub, **extra):
@@ -168,7 +177,8 @@ def run_point(ref: dict, settings: dict, point_dir: Path, gt: dict | None,
         for seed in gt.get("seeds", (0, 1)):
             gt_entries.append(job(reference_name(), {**base, "seed": seed}, f"gt-seed{seed}"))
     entries = {name: old["entries"][name] if kept(old.get("entries", {}).get(name))
-               else job(name, st, name) for name, st in settings.items() if name != reference_name()}
+               else job(name, st, name) for name, st in settings.items()
+               if name != reference_name() and name not in borrowed}
     refs = {}
     if gt is not None and any(kept(g) for g in gt_entries):
         for name, (backend, st, sub, extra) in reference_jobs(gt, conv, settings,
@@ -178,10 +188,58 @@ def run_point(ref: dict, settings: dict, point_dir: Path, gt: dict | None,
     point = {"scene": {"file": scene_io.FROZEN, "id": ref["scene_id"]}, "config": config,
              "settings": settings, "gt": gt, "gt_entries": gt_entries, "gt_convergence": conv,
              "entries": entries, "references": refs}
-    point.update(evaluate.evaluate(point_dir, entries, gt_entries, refs, conv, floor))
-    point["gt_status"] = gt_status(gt, conv, point["noise_floor"]) if gt is not None else None
-    output.write_json(point_dir / "point.json", point)
+    return _score_and_write(point_dir, point, floor)
+
+
+def _score_and_write(point_dir: Path, point: dict, halves=None) -> dict:
+    point.update(evaluate.evaluate(point_dir, point["entries"], point["gt_entries"],
+                                   point["references"], point["gt_convergence"], halves))
+    if point["gt"] is not None:
+        point["gt_status"] = gt_status(point["gt"], point["gt_convergence"],
+                                       point["noise_floor"])
+    else:
+        point["gt_status"] = None
+    output.write_json(Path(point_dir) / "point.json", point)
     return point
+
+
+def shared_renders(plan_settings) -> list[dict]:
+    """plan_settings: per point (scene id, {backend: effective settings}). For each point, the
+    backends an earlier point renders identically (same scene, same effective settings: a
+    grid key the backend has no option for changes nothing): backend -> that point's index."""
+    first, out = {}, []
+    for i, (scene_id, eff) in enumerate(plan_settings):
+        mine = {}
+        for name, st in eff.items():
+            key = (name, scene_id, json.dumps(st, sort_keys=True, default=str))
+            if key in first:
+                mine[name] = first[key]
+            else:
+                first[key] = i
+        out.append(mine)
+    return out
+
+
+def attach(point_dir: Path, point: dict, name: str, src_dir: Path, src_entry: dict,
+           src_id: str) -> None:
+    """Give a point another point's render of `name` (linked, not copied: same files)."""
+    if src_entry["status"] != "ok":
+        point["entries"][name] = {**src_entry, "shared_from": src_id}
+        return
+    dst = Path(point_dir) / name
+    if dst.exists():
+        shutil.rmtree(dst)
+    shutil.copytree(Path(src_dir) / src_entry["dir"], dst, copy_function=_link_or_copy,
+                    ignore=shutil.ignore_patterns("*_map.npy"))
+    point["entries"][name] = {**{k: v for k, v in src_entry.items() if k != "metrics"},
+                              "dir": name, "shared_from": src_id}
+
+
+def _link_or_copy(src, dst):
+    try:
+        os.link(src, dst)
+    except OSError:
+        shutil.copy2(src, dst)
 
 
 MOM_MAX_BIAS = 0.02      # a median-of-means further than this from the mean is not a reference
@@ -223,9 +281,12 @@ def converging_gt(ref, gt: dict, point_dir: Path, timeout_s, progress=None, clie
     if (Path(r["dirs"][0]) / "coverage.npy").exists():
         output.write_npy(d / "coverage.npy", np.load(Path(r["dirs"][0]) / "coverage.npy"))
     rel = [str(Path(x).resolve().relative_to(Path(point_dir).resolve())) for x in r["dirs"]]
+    cached = sum(bool(json.loads((Path(x) / "run.json").read_text()).get("cache_hit"))
+                 for x in r["dirs"])
     entry = {"status": "ok", "backend": reference_name(), "dir": "gt", "device": first.get("device"),
              "settings": {**first["settings"], "spp": r["spp"], "seed": None},
-             "shards": r["shards"], "shard_dirs": rel, "seconds": r["seconds"]}
+             "shards": r["shards"], "shard_dirs": rel, "seconds": r["seconds"],
+             "cached_shards": cached, "cache_hit": cached == r["shards"]}
     if progress:
         progress(reference_name(), entry)
     conv = {k: r[k] for k in ("converged", "target", "estimator", "spp", "shards", "seconds",
@@ -255,15 +316,17 @@ def gt_status(gt: dict, conv: dict | None, floor: dict | None) -> dict:
 
 def run_points(plan, sweep_dir: Path, gt, timeout_s, client=None, done=None,
                resources=None, ablation=True) -> list[dict]:
-    """plan: (values, point_dir, scene ref, settings, config, old record) per point (see
-    claim). Points run one after another here, or as tasks on a dask `client` (a lost
-    worker's point is retried; a finished point is kept by its point.json either way).
-    Returns the points in plan order, each with its folder relative to sweep_dir."""
+    """plan: (values, point_dir, scene ref, settings, config, old record, shared) per point
+    (claim; shared: shared_renders). Points run one after another here, or as tasks on a
+    dask `client` (a lost worker's point is retried; a finished point is kept by its
+    point.json either way); then each shared render is attached to the points that share it
+    and those are scored again. Returns the points in plan order, each with its folder
+    relative to sweep_dir."""
     if client is None:
         points = []
-        for values, pdir, ref, settings, cfg, old in plan:
+        for values, pdir, ref, settings, cfg, old, shared in plan:
             points.append(run_point(ref, settings, pdir, gt, timeout_s, config=cfg, old=old,
-                                    ablation=ablation))
+                                    ablation=ablation, borrowed=set(shared)))
             if done:
                 done(point_id(values))
     else:
@@ -271,13 +334,25 @@ def run_points(plan, sweep_dir: Path, gt, timeout_s, client=None, done=None,
         from .converge import workers
         workers(client, resources)                   # a cluster that cannot run them: say so
         futs = {client.submit(run_point, ref, settings, str(Path(pdir).resolve()), gt,
-                              timeout_s, config=cfg, old=old, ablation=ablation, retries=2,
-                              pure=False, resources=resources): point_id(values)
-                for values, pdir, ref, settings, cfg, old in plan}
+                              timeout_s, config=cfg, old=old, ablation=ablation,
+                              borrowed=set(shared), retries=2, pure=False,
+                              resources=resources): point_id(values)
+                for values, pdir, ref, settings, cfg, old, shared in plan}
         for f in as_completed(futs):
             if done:
                 done(futs[f])
         points = [f.result() for f in futs]
+    for (values, pdir, _, _, _, _, shared), p in zip(plan, points):
+        todo = {n: i for n, i in shared.items()
+                if p["entries"].get(n, {}).get("shared_from") != point_id(plan[i][0])
+                or p["entries"][n]["status"] != points[i]["entries"].get(n, {}).get("status")}
+        for name, i in todo.items():
+            src = points[i]["entries"].get(name)
+            if src is not None:
+                attach(pdir, p, name, plan[i][1], src, point_id(plan[i][0]))
+        if todo:
+            _score_and_write(pdir, p, p.get("noise_floor") if p.get("gt_convergence")
+                             else None)
     for (values, pdir, *_), p in zip(plan, points):
         p["values"] = values
         p["dir"] = str(Path(pdir).resolve().relative_to(Path(sweep_dir).resolve()))

@@ -8,9 +8,13 @@ cd "$root"
 say() { [ -n "${DROPBENCH_QUIET:-}" ] || printf 'setup: %s\n' "$*" >&2; }
 
 # --- system libraries -------------------------------------------------------------
-# --test: also what the tests need (Chromium, to check the HTML report in a real browser)
+# --test: also what the tests need (Chromium and its driver, to check the HTML report in a
+# real browser)
 need=()
-if [ "${1:-}" = --test ] && ! command -v chromium >/dev/null; then need+=(chromium); fi
+if [ "${1:-}" = --test ]; then
+  command -v chromium >/dev/null || need+=(chromium)
+  command -v chromedriver >/dev/null || need+=(chromium-driver)
+fi
 libs="$(ldconfig -p 2>/dev/null || true)"
 grep -q 'libEGL.so.1 ' <<<"$libs" || need+=(libegl1)
 grep -q 'libGL.so.1 ' <<<"$libs" || need+=(libgl1)

@@ -192,27 +192,6 @@ def test_bad_settings_fail_before_rendering(tmp_path):
     assert not list(tmp_path.rglob("*.npy"))
 
 
-@pytest.mark.gl
-def test_report_renders_in_headless_chromium(tmp_path):
-    # `./dropbench test` installs Chromium; in CI its absence is a failed set-up, not a skip
-    if not Path("/usr/bin/chromium").exists():
-        if os.environ.get("CI"):
-            pytest.fail("chromium is not installed: the test set-up (scripts/setup.sh --test) "
-                        "should have installed it")
-        pytest.skip("chromium not installed (./dropbench test installs it)")
-    p = run_cli("run", "cloud", *TINY, "--no-gt", "--results", tmp_path, "--name", "c")
-    assert p.returncode == 0, p.stderr
-    shot = tmp_path / "shot.png"
-    subprocess.run(["/usr/bin/chromium", "--headless", "--no-sandbox", "--disable-gpu",
-                    "--disable-background-networking", "--no-first-run",
-                    f"--user-data-dir={tmp_path / 'profile'}", f"--screenshot={shot}",
-                    "--window-size=1400,1000", (tmp_path / "c" / "report.html").as_uri()],
-                   capture_output=True, timeout=120)
-    from PIL import Image
-    im = np.asarray(Image.open(shot).convert("L"), float)
-    assert im.std() > 10          # not a blank page
-
-
 @pytest.mark.slow
 def test_sweep_points_on_a_local_cluster_match_a_serial_sweep(tmp_path):
     args = ["--quiet", "sweep", "tire-spray", *TINY, "--no-gt", "--backend", "gl-tess",
@@ -260,3 +239,71 @@ def test_global_flags_work_after_the_subcommand(tmp_path):
         assert json.loads(p.stdout)["toml"].endswith(".toml")
     p = run_cli(*new, tmp_path / "c.toml", "--quiet")
     assert p.returncode == 0 and p.stdout == ""
+
+
+def _strict_json(text):
+    """json.loads that refuses NaN / Infinity (which Python's json accepts by default)."""
+    def refuse(c):
+        raise ValueError(f"not JSON: {c}")
+    return json.loads(text, parse_constant=refuse)
+
+
+@pytest.mark.gl
+def test_a_sweep_renders_each_distinct_configuration_once_and_compares_with_another(tmp_path):
+    """gl-impostor has no lod_px: a lod_px grid renders it once and the other points share
+    that render (same files, scored against their own ground truth); a rerun says what it
+    skipped; two sweeps compare point by point, in strict JSON."""
+    args = ["sweep", "cloud", *TINY, "--no-gt", "--backend", "gl-tess", "--backend",
+            "gl-impostor", "--grid", "lod_px=0.5,2", "--results", tmp_path]
+    p = run_cli(*args, "--name", "a")
+    assert p.returncode == 0, p.stderr
+    assert "2 points" in p.stderr and "1 renders shared" in p.stderr, p.stderr
+    sw = json.loads((tmp_path / "a" / "sweep.json").read_text())
+    first, second = (pt["entries"] for pt in sw["points"])
+    assert "shared_from" not in first["gl-impostor"]
+    assert second["gl-impostor"]["shared_from"] == "lod_px=0.5"
+    assert "shared_from" not in second["gl-tess"]                  # lod_px reaches gl-tess
+    pa, pb = (tmp_path / "a" / "points" / n for n in ("lod_px=0.5", "lod_px=2"))
+    assert os.path.samefile(pa / "gl-impostor" / "image.npy", pb / "gl-impostor" / "image.npy")
+    assert first["gl-impostor"]["frame_ms"] == second["gl-impostor"]["frame_ms"]
+    assert json.loads((pb / "point.json").read_text())["entries"]["gl-impostor"]["status"] == "ok"
+    p = run_cli(*args, "--name", "a")
+    assert p.returncode == 0 and "2 already done (resumed: skipped)" in p.stderr, p.stderr
+    html = (tmp_path / "a" / "report.html").read_text()
+    assert "shared: the render of lod_px=0.5" in html
+
+    assert run_cli(*args, "--name", "b").returncode == 0
+    p = run_cli("--json", "compare", tmp_path / "a", tmp_path / "b")
+    assert p.returncode == 0, p.stderr
+    res = _strict_json(p.stdout)
+    assert set(res["points"]) == {"lod_px=0.5", "lod_px=2"}
+    for pts in res["points"].values():
+        assert set(pts) == {"gl-tess", "gl-impostor"}
+        for pair in pts.values():     # same code, same scene: the images agree
+            m = pair["metrics"]
+            assert m["ssim"] > 0.999 and (m["psnr"] is None or m["psnr"] > 40), m
+    assert res["backends"]["gl-tess"]["points"] == 2
+    assert res["backends"]["gl-tess"]["frame_ms_geomean_ratio"] > 0
+    p = run_cli("compare", tmp_path / "a", pa)
+    assert p.returncode == 2 and "sweep with a sweep" in p.stderr
+    p = run_cli("compare", pa, pb)                                 # two sweep points
+    assert p.returncode == 0 and "gl-tess" in p.stdout, p.stderr
+
+
+def test_every_command_help_shows_defaults_and_an_example():
+    from harness.cli import EXAMPLES
+    for cmd in EXAMPLES:
+        p = run_cli(*cmd.split(), "--help")
+        assert p.returncode == 0, (cmd, p.stderr)
+        assert f"example:\n  dropbench {cmd}" in p.stdout, cmd
+    text = run_cli("run", "--help").stdout
+    for opt in ("--gt-spp GT_SPP", "--timeout TIMEOUT", "--gt-max-spp GT_MAX_SPP"):
+        line = text[text.index(opt):].split("  --", 1)[0]
+        assert "(default: " in " ".join(line.split()), opt
+
+
+def test_result_files_are_strict_json(tmp_path):
+    output.write_json(tmp_path / "x.json", {"psnr": float("inf"), "v": [float("nan"), 1.0],
+                                            "a": np.float32(2.5)})
+    assert _strict_json((tmp_path / "x.json").read_text()) == {"psnr": None, "v": [None, 1.0],
+                                                                "a": 2.5}
