@@ -160,10 +160,10 @@ def _culling(rows) -> list[dict]:
     for r in rows:
         passes = r.get("counts", {}).get("culling_passes") if r["status"] == "ok" else None
         if passes and "culling" in r["settings"]:
-            keys = ("culling", "peel_layers", "small_px")
-            cfg = {**{k: r["settings"][k] for k in keys if k in r["settings"]}}
-            label = ", ".join([*(f"{k}={v}" for k, v in cfg.items()),
-                               *([r["label"]] if r["label"] else [])])
+            keys = ("culling", "peel_layers", "small_px")     # always shown: they decide it
+            rest = [x for x in r["label"].split(", ") if x and x.split("=")[0] not in keys]
+            label = ", ".join([*(f"{k}={r['settings'][k]}" for k in keys
+                                 if k in r["settings"]), *rest])
             out.append({"backend": r["backend"], "label": label, "frame_ms": r["frame_ms"],
                         "passes": "; ".join(f"{q['name']}: {q['kept']} / {q['culled']}"
                                             for q in passes)})

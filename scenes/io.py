@@ -13,10 +13,10 @@ from pathlib import Path
 import numpy as np
 import tomli_w
 
-from . import atomic
+from . import atomic, droplet_files
 from .errors import InputError
 from .generators import generate
-from .model import (OCCLUDER_TYPES, Camera, Droplets, Environment, Material, Scene,
+from .model import (OCCLUDER_TYPES, Camera, Environment, Material, Scene,
                     Sun, _short, check_resolution)
 
 _PARTS = {"camera": Camera, "sun": Sun, "environment": Environment, "material": Material}
@@ -63,33 +63,6 @@ def _keys(name, table, allowed):
             raise InputError(f"{name}.{k}", f"unknown key; allowed: {', '.join(allowed)}")
 
 
-def read_droplet_file(path: Path) -> Droplets:
-    """An .npz with arrays 'centers' (N x 3) and 'radii' (N), in metres."""
-    if not path.is_file():
-        raise InputError("droplets.file", f"no such file: {path}")
-    try:
-        z = np.load(path, allow_pickle=False)
-    except (ValueError, OSError, EOFError) as e:
-        raise InputError("droplets.file", f"{path} is not a readable .npz ({_short(str(e))})") \
-            from None
-    if not isinstance(z, np.lib.npyio.NpzFile):
-        raise InputError("droplets.file", f"{path} must be an .npz holding arrays 'centers' and "
-                         "'radii' (np.savez), not a single array")
-    with z:
-        missing = [k for k in ("centers", "radii") if k not in z.files]
-        if missing:
-            raise InputError("droplets.file", f"{path} has no array {missing[0]!r} (it has: "
-                             f"{', '.join(z.files) or 'none'})")
-        try:
-            centers, radii = z["centers"], z["radii"]
-        except (ValueError, OSError, EOFError) as e:
-            raise InputError("droplets.file", f"{path} is damaged ({_short(str(e))})") from None
-    d = Droplets(centers, radii)
-    if not len(d):
-        raise InputError("droplets.file", f"{path} holds no droplets")
-    return d
-
-
 def scene_from_dict(doc: dict, base_dir: Path = Path(".")) -> Scene:
     allowed = {"name", "droplets", "occluders", *_PARTS}
     for k in doc:
@@ -98,7 +71,7 @@ def scene_from_dict(doc: dict, base_dir: Path = Path(".")) -> Scene:
     dspec = doc.get("droplets")
     if not isinstance(dspec, dict):
         raise InputError("droplets", "missing table: give generator = NAME (with count, seed) "
-                         "or file = 'droplets.npz'")
+                         "or file = 'droplets.npz' (or .csv, .vtp, .vtu, .vtk, .h5, .vti, .vtr)")
     base = None
     if "generator" in dspec:
         _keys("droplets", dspec, ("generator", "count", "seed", "params"))
@@ -113,11 +86,11 @@ def scene_from_dict(doc: dict, base_dir: Path = Path(".")) -> Scene:
                         params, field="droplets")
         droplets, source = base.droplets, base.source
     elif "file" in dspec:
-        _keys("droplets", dspec, ("file", "source"))
+        _keys("droplets", dspec, ("file", "source", *droplet_files.KEYS))
         if not isinstance(dspec["file"], str):
             raise InputError("droplets.file", f"expected a path string, got "
                              f"{_short(dspec['file'])}")
-        droplets = read_droplet_file((base_dir / dspec["file"]).resolve())
+        droplets = droplet_files.read((base_dir / dspec["file"]).resolve(), dspec)
         source = dspec.get("source", {})
         if not isinstance(source, dict):
             raise InputError("droplets.source", f"expected a table, got {_short(source)}")

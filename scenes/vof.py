@@ -51,13 +51,34 @@ class LeafGrid:
         return out
 
 
+def droplet_cells(vof, neighbour_max, centers, volumes, threshold: float = 0.05):
+    """The rule: a cell over the threshold whose every face neighbour is below it is a droplet
+    at the cell centre with volume VoF x cell volume. Returns centres (M,3), radii (M,)."""
+    keep = (vof > threshold) & (neighbour_max < threshold)
+    return centers[keep], np.cbrt(3 * vof[keep] * volumes[keep] / (4 * np.pi))
+
+
 def droplets_from_vof(grid: LeafGrid, vof: np.ndarray, threshold: float = 0.05):
     """Centres (M,3) and radii (M,) of the droplet cells of a leaf-wise VoF field."""
     vof = np.asarray(vof, np.float64)
-    nb = grid.neighbour_max(vof)
-    keep = (vof > threshold) & (nb < threshold)
-    radii = np.cbrt(3 * vof[keep] * grid.volumes[keep] / (4 * np.pi))
-    return grid.centers[keep], radii
+    return droplet_cells(vof, grid.neighbour_max(vof), grid.centers, grid.volumes, threshold)
+
+
+def droplets_on_grid(vof: np.ndarray, edges, threshold: float = 0.05):
+    """The rule on a structured grid (a VTK image or rectilinear grid): vof[i, j, k] per cell,
+    edges = the cell boundaries along x, y, z (lengths nx+1, ny+1, nz+1)."""
+    vof = np.asarray(vof, np.float64)
+    nb = np.full(vof.shape, -np.inf)
+    for ax in range(3):                       # the larger face neighbour along each axis
+        a, m = np.moveaxis(vof, ax, 0), np.moveaxis(nb, ax, 0)
+        m[:-1] = np.maximum(m[:-1], a[1:])
+        m[1:] = np.maximum(m[1:], a[:-1])
+    mids = [0.5 * (e[1:] + e[:-1]) for e in edges]
+    sizes = [np.diff(e) for e in edges]
+    cx, cy, cz = np.meshgrid(*mids, indexing="ij")
+    vol = np.einsum("i,j,k->ijk", *sizes)
+    centers = np.stack([cx, cy, cz], axis=-1).reshape(-1, 3)
+    return droplet_cells(vof.ravel(), nb.ravel(), centers, vol.ravel(), threshold)
 
 
 def synthetic_field(count: int, rng: np.random.Generator, threshold: float = 0.05):
