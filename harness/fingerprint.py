@@ -10,7 +10,8 @@ from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
 PACKAGES = ("numpy", "moderngl", "glcontext", "mitsuba", "drjit", "scikit-image", "scipy",
-            "pillow", "OpenEXR", "flip-evaluator", "matplotlib", "dask", "distributed")
+            "pillow", "OpenEXR", "flip-evaluator", "matplotlib", "dask", "distributed", "vtk",
+            "h5py", "Jinja2")
 
 
 def cpu_model() -> str:

@@ -63,10 +63,16 @@ def read(path: Path, opts: dict | None = None) -> Droplets:
     if suffix not in SUFFIXES:
         raise InputError("droplets.file", f"{path.name}: expected one of "
                          f"{', '.join(SUFFIXES)}")
+    scale = UNITS[opts.get("length_unit", "m")]
+    if suffix == ".npz":              # its arrays are checked as the scene's own (model.Droplets)
+        d = Droplets(*_npz(path, opts))
+        if not len(d):
+            raise InputError("droplets.file", f"{path} holds no droplets")
+        return d if scale == 1 else Droplets(d.centers * scale, d.radii * scale)
     if suffix in (".vti", ".vtr"):
         centers, radii = _vof(path, opts)
     else:
-        reader = {".npz": _npz, ".csv": _csv, ".h5": _hdf5, ".hdf5": _hdf5}.get(suffix, _vtk)
+        reader = {".csv": _csv, ".h5": _hdf5, ".hdf5": _hdf5}.get(suffix, _vtk)
         centers, radii = reader(path, opts)
     centers, radii = np.asarray(centers, np.float64), np.asarray(radii, np.float64)
     if centers.ndim != 2 or centers.shape[1] != 3:
@@ -82,7 +88,6 @@ def read(path: Path, opts: dict | None = None) -> Droplets:
         if bad.any():
             raise InputError("droplets.file", f"{path.name}: droplet {int(np.argmax(bad))} has "
                              f"a non-finite {what}")
-    scale = UNITS[opts.get("length_unit", "m")]
     return Droplets(centers * scale, radii * scale)
 
 

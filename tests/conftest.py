@@ -5,7 +5,7 @@ import sys
 import pytest
 
 # marker -> the backend whose probe decides whether tests with that marker can run here
-NEEDS = {"gl": "gl-tess", "mitsuba": "mitsuba"}
+NEEDS = {"gl": "gl-tess", "mitsuba": "mitsuba", "vtk": "vtk-sphere"}
 
 
 @functools.lru_cache(maxsize=None)
@@ -15,7 +15,7 @@ def _probes() -> dict:
 
 
 def pytest_collection_modifyitems(config, items):
-    """The gl / mitsuba markers gate: where the probe fails, those tests skip with its reason
+    """The gl / mitsuba / vtk markers gate: where the probe fails, those tests skip with its reason
     (and a test that needs GL without the marker fails loudly instead of skipping)."""
     if not any(m in item.keywords for item in items for m in NEEDS):
         return
