@@ -64,7 +64,7 @@ def _quartiles(r):
 
 def speed_error(rows, key: str) -> bytes | None:
     """Frame time (median, IQR bars) against `key` ('score' or 'ssim_d'), every point labelled,
-    the Pareto front dashed. The score is normalised per scene (its null = 0, its floor = 1),
+    the Pareto front of each scene dashed. The score is normalised per scene (its null = 0, its floor = 1),
     so one pair of lines holds for every scene; raw SSIM gets one floor line per scene."""
     pts = [r for r in _own(rows) if r.get(key) is not None and r.get("frame_ms")]
     if not pts:
@@ -84,10 +84,13 @@ def speed_error(rows, key: str) -> bytes | None:
             if r.get("label"):
                 ax.annotate(r["label"], (xi, yi), xytext=(4, 4), textcoords="offset points",
                             fontsize=7, color=colours[b])
-    xy = [(r["frame_ms"], r[key]) for r in pts]
-    front = pareto(xy)
-    ax.plot([xy[i][0] for i in front], [xy[i][1] for i in front], "k--", lw=1,
-            label="Pareto front")
+    scenes = sorted({r["scene_id"] for r in pts})
+    for i, sid in enumerate(scenes):      # a front compares renderers of one scene only
+        xy = [(r["frame_ms"], r[key]) for r in pts if r["scene_id"] == sid]
+        front = pareto(xy)
+        ax.plot([xy[j][0] for j in front], [xy[j][1] for j in front], "k--", lw=1,
+                label=("Pareto front" + (" (per scene)" if len(scenes) > 1 else ""))
+                if i == 0 else None)
     if key == "score":
         ax.axhline(1.0, color="gray", lw=1, ls=":", label="the scene's reference floor (1)")
         ax.axhline(0.0, color="#b00", lw=1, ls=":", label="no droplets drawn (0)")

@@ -226,3 +226,35 @@ def test_csv_vtp_and_hdf5_scenes_run_and_sweep(tmp_path):
     assert p.returncode == 0, p.stderr
     sw = json.loads((tmp_path / "r" / "sw" / "sweep.json").read_text())
     assert [pt["entries"]["gl-impostor"]["status"] for pt in sw["points"]] == ["ok", "ok"]
+
+
+def test_a_vof_rectilinear_grid_uses_its_own_cell_sizes(tmp_path):
+    """.vtr: cells of different widths; a droplet's volume is VoF x its own cell's volume."""
+    from vtkmodules.util.numpy_support import numpy_to_vtk
+    from vtkmodules.vtkCommonDataModel import vtkRectilinearGrid
+    from vtkmodules.vtkIOXML import vtkXMLRectilinearGridWriter
+    xs = np.cumsum(np.r_[0.0, np.linspace(0.005, 0.02, 10)]) - 0.05    # widening cells
+    ys, zs = np.linspace(0.0, 0.12, 7), np.linspace(-0.05, 0.05, 6)
+    vof = np.zeros((len(xs) - 1, len(ys) - 1, len(zs) - 1))
+    planted = {(1, 1, 1): 0.4, (8, 4, 3): 0.25}
+    for ijk, v in planted.items():
+        vof[ijk] = v
+    g = vtkRectilinearGrid()
+    g.SetDimensions(len(xs), len(ys), len(zs))
+    for setter, c in ((g.SetXCoordinates, xs), (g.SetYCoordinates, ys), (g.SetZCoordinates, zs)):
+        setter(numpy_to_vtk(c.copy(), deep=True))
+    arr = numpy_to_vtk(np.ascontiguousarray(vof.transpose(2, 1, 0)).ravel(), deep=True)
+    arr.SetName("vof")
+    g.GetCellData().AddArray(arr)
+    w = vtkXMLRectilinearGridWriter()
+    w.SetFileName(str(tmp_path / "f.vtr"))
+    w.SetInputData(g)
+    assert w.Write() == 1
+    d = read(tmp_path / "f.vtr")
+    assert len(d) == 2
+    for (i, j, k), v in planted.items():
+        c = [(xs[i] + xs[i + 1]) / 2, (ys[j] + ys[j + 1]) / 2, (zs[k] + zs[k + 1]) / 2]
+        vol = (xs[i + 1] - xs[i]) * (ys[j + 1] - ys[j]) * (zs[k + 1] - zs[k])
+        n = int(np.argmin(np.linalg.norm(d.centers - np.float32(c), axis=1)))
+        assert np.allclose(d.centers[n], c, atol=1e-7)
+        assert d.radii[n] == pytest.approx(np.cbrt(3 * v * vol / (4 * np.pi)), rel=1e-6)

@@ -70,6 +70,15 @@ def test_gl(benchmark, backend, scene_name, size, culling):
                                        "peel_layers": 4})
 
 
+@pytest.mark.gl
+@pytest.mark.vtk
+@pytest.mark.parametrize("size", SIZES)
+@pytest.mark.parametrize("backend", ["vtk-sphere", "vtk-gaussian"])
+def test_vtk_peer(benchmark, backend, size):
+    """The peers on the GL benchmarks' tire spray, as the demo runs them (PBR + IBL)."""
+    _bench(benchmark, backend, generate("tire-spray", size, 0), {})
+
+
 @pytest.mark.mitsuba
 @pytest.mark.mitsuba
 @pytest.mark.parametrize("size", SIZES[:2])
