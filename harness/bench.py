@@ -1,16 +1,23 @@
 """`dropbench bench`: the regression workflow over tests/benchmarks (pytest-benchmark).
 
-A run is saved under results/bench/<device>/<time>.json; `--save-baseline` makes it the
-baseline of this device; `--compare` tests it against that baseline. Baselines are kept per
-device fingerprint (CPU model, GL renderer, Mitsuba variant): asked to compare across
-devices, the command refuses. A benchmark is a regression only if it is slower beyond the
-threshold after dividing out the control benchmark's ratio (fixed CPU work: a slower or
-busier machine is not a regression) AND a one-sided Mann-Whitney U test on the rounds says
-so (p < alpha), as asv does."""
+Two ways to use it. `--against REF` (harness.ab): this checkout against a git revision,
+interleaved in one sitting, decided on paired ratios — the one to trust on a shared or noisy
+machine. `--save-baseline` / `--compare`: a run saved under results/bench/<device>/<time>.json,
+compared back to back with this device's baseline (baselines are kept per device fingerprint:
+CPU model, GL renderer, Mitsuba variant; asked to compare across devices, the command refuses).
+There a benchmark is a regression when its median is slower beyond the threshold AND a
+one-sided Mann-Whitney U test on the same raw round times says so (p < alpha), as asv does;
+a rounds/alpha pair that cannot reach p < alpha is refused. The control benchmark (fixed CPU
+work) is reported, not divided out: its ratio on unchanged code swung 0.5x-12.9x between runs
+here, more than the benchmarks it was meant to steady. Every run also stores each benchmark's
+image (a hash and a downsampled copy): an image that differs from the baseline's is reported as
+"image changed" apart from speed (`--accept-image` takes it). Every run is kept in
+results/bench/<device>/history/, which `--history` draws."""
 from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 import shutil
 import subprocess
@@ -20,7 +27,7 @@ from pathlib import Path
 
 
 from scenes import InputError
-from . import fingerprint
+from . import fingerprint, history
 
 ROOT = Path("results/bench")
 REPO = Path(__file__).resolve().parent.parent     # the benchmarks live in its tests/
@@ -44,9 +51,12 @@ def device_id(fp: dict) -> str:
 
 
 def run_benchmarks(out_json: Path, rounds: int, warmup: int, select: str | None,
-                   heavy: bool, env_extra: dict | None = None) -> int:
+                   heavy: bool, env_extra: dict | None = None, repo: Path = REPO,
+                   python: str = sys.executable, log: Path | None = None) -> int:
+    """pytest over repo's tests/benchmarks in its own process; its output goes to `log`
+    (or to stderr), never to stdout (which --json keeps for one document)."""
     out_json.parent.mkdir(parents=True, exist_ok=True)
-    cmd = [sys.executable, "-m", "pytest", "tests/benchmarks", "-q", "-p", "no:cacheprovider",
+    cmd = [python, "-m", "pytest", "tests/benchmarks", "-q", "-p", "no:cacheprovider",
            "--benchmark-enable", "--benchmark-only", f"--benchmark-json={out_json.resolve()}",
            "--benchmark-save-data", "--benchmark-disable-gc", "-o", "addopts="]
     if not heavy:
@@ -55,7 +65,24 @@ def run_benchmarks(out_json: Path, rounds: int, warmup: int, select: str | None,
         cmd += ["-k", select]
     env = dict(os.environ, DROPBENCH_BENCH_ROUNDS=str(rounds),
                DROPBENCH_BENCH_WARMUP=str(warmup), **(env_extra or {}))
-    return subprocess.call(cmd, env=env, cwd=REPO)
+    if log is None:
+        return subprocess.call(cmd, env=env, cwd=repo, stdout=sys.stderr)
+    with open(log, "w") as f:
+        return subprocess.call(cmd, env=env, cwd=repo, stdout=f, stderr=subprocess.STDOUT)
+
+
+def min_p(rounds: int) -> float:
+    """The smallest one-sided Mann-Whitney p of `rounds` against `rounds` samples."""
+    return 1.0 / math.comb(2 * rounds, rounds)
+
+
+def check_power(rounds: int, alpha: float):
+    if min_p(rounds) >= alpha:
+        need = next(n for n in range(2, 100) if min_p(n) < alpha)
+        raise InputError("--rounds", f"{rounds} rounds against {rounds} can never reach "
+                         f"p < {alpha:g} (the smallest Mann-Whitney p is "
+                         f"{min_p(rounds):.3g}); use --rounds {need} or more, or a larger "
+                         "--alpha")
 
 
 def load_run(path: Path) -> dict:
@@ -66,27 +93,21 @@ def load_run(path: Path) -> dict:
 
 
 def compare(base: dict, new: dict, threshold: float = 0.2, alpha: float = 0.01) -> list:
-    """One row per benchmark in both runs: ratio new/base, normalised by the control's ratio,
-    the Mann-Whitney p-value, and the verdict."""
+    """One row per benchmark in both runs: the median ratio new/base and the Mann-Whitney p
+    of the same raw round times the threshold is applied to, and the verdict."""
     from scipy.stats import mannwhitneyu
-    control = 1.0
-    if CONTROL in base and CONTROL in new:
-        control = new[CONTROL]["median"] / base[CONTROL]["median"]
     rows = []
-    for name in sorted(set(base) & set(new)):
-        if name == CONTROL:
-            continue
+    for name in sorted(set(base) & set(new) - {CONTROL}):
         b, n = base[name], new[name]
         ratio = n["median"] / b["median"]
-        norm = ratio / control
-        p = 1.0
-        if len(b["data"]) >= 3 and len(n["data"]) >= 3:
-            p = float(mannwhitneyu(n["data"], b["data"], alternative="greater").pvalue)
-        slower = norm > 1 + threshold and p < alpha
-        faster = norm < 1 / (1 + threshold) and len(b["data"]) >= 3 and float(
+        enough = len(b["data"]) >= 2 and len(n["data"]) >= 2
+        p = float(mannwhitneyu(n["data"], b["data"], alternative="greater").pvalue) \
+            if enough else 1.0
+        slower = ratio > 1 + threshold and p < alpha
+        faster = enough and ratio < 1 / (1 + threshold) and float(
             mannwhitneyu(n["data"], b["data"], alternative="less").pvalue) < alpha
         rows.append({"name": name, "base_ms": b["median"] * 1e3, "new_ms": n["median"] * 1e3,
-                     "ratio": ratio, "normalized": norm, "p": p,
+                     "ratio": ratio, "p": p,
                      "ssim_base": b["extra"].get("ssim_droplets"),
                      "ssim_new": n["extra"].get("ssim_droplets"),
                      "verdict": "REGRESSION" if slower else "faster" if faster else "same"})
@@ -94,25 +115,44 @@ def compare(base: dict, new: dict, threshold: float = 0.2, alpha: float = 0.01) 
 
 
 def format_rows(rows) -> str:
-    lines = [f"{'benchmark':70s} {'base ms':>9} {'new ms':>9} {'ratio':>6} {'norm':>6} "
-             f"{'p':>7}  verdict"]
+    lines = [f"{'benchmark':70s} {'base ms':>9} {'new ms':>9} {'ratio':>6} {'p':>7}  verdict"
+             "  image"]
     for r in rows:
         lines.append(f"{r['name'][:70]:70s} {r['base_ms']:9.2f} {r['new_ms']:9.2f} "
-                     f"{r['ratio']:6.2f} {r['normalized']:6.2f} {r['p']:7.1e}  {r['verdict']}")
+                     f"{r['ratio']:6.2f} {r['p']:7.1e}  {r['verdict']:10s} "
+                     f"{r.get('image', '')}")
     return "\n".join(lines)
+
+
+def image_rows(rows, base_imgs: Path, new_imgs: Path, base: dict, new: dict):
+    """Mark each row's image against the baseline's (harness.ab.image_ssim)."""
+    from .ab import IMAGE_SSIM, image_ssim
+    for r in rows:
+        a = new_imgs / str(new[r["name"]]["extra"].get("image", ""))
+        b = base_imgs / str(base[r["name"]]["extra"].get("image", ""))
+        ss = image_ssim(a, b)
+        r["image_ssim"] = ss
+        r["image"] = "not stored" if ss is None else "changed" if ss < IMAGE_SSIM else "same"
 
 
 def bench(save_baseline=False, do_compare=False, threshold=0.2, alpha=0.01, rounds=9,
           warmup=2, select=None, heavy=False, root: Path = ROOT, baseline_of: str | None = None,
-          env_extra=None):
-    """The whole workflow; returns (summary dict, exit status)."""
+          env_extra=None, accept_image=False, log=None):
+    """The baseline workflow; returns (summary dict, exit status: 1 on a regression or, unless
+    accept_image, an image that changed)."""
+    if do_compare:
+        check_power(rounds, alpha)
     fp = device_fingerprint()
     dev = device_id(fp)
     stamp = datetime.now(timezone.utc).strftime("%Y%m%d-%H%M%S")
     out = Path(root) / dev / f"{stamp}.json"
-    rc = run_benchmarks(out, rounds, warmup, select, heavy, env_extra)
+    imgs = out.with_suffix("")
+    rc = run_benchmarks(out, rounds, warmup, select, heavy,
+                        {**(env_extra or {}), "DROPBENCH_BENCH_IMAGES": str(imgs)},
+                        log=log or out.with_suffix(".log"))
     if rc not in (0,) or not out.exists():
-        raise RuntimeError(f"the benchmark run failed (pytest exit {rc}); see its output")
+        raise RuntimeError(f"the benchmark run failed (pytest exit {rc}); its output: "
+                           f"{log or out.with_suffix('.log')}")
     doc = json.loads(out.read_text())
     doc["dropbench_device"] = fp
     out.write_text(json.dumps(doc, indent=1))
@@ -131,12 +171,36 @@ def bench(save_baseline=False, do_compare=False, threshold=0.2, alpha=0.01, roun
                              "devices are not comparable -- save a baseline here")
         b, n = load_run(baseline), load_run(out)
         rows = compare(b, n, threshold, alpha)
+        image_rows(rows, base_dir / "baseline-images", imgs, b, n)
         summary.update(rows=rows, threshold=threshold, alpha=alpha,
                        control_ratio=(n[CONTROL]["median"] / b[CONTROL]["median"]
                                       if CONTROL in b and CONTROL in n else None))
-        status = 1 if any(r["verdict"] == "REGRESSION" for r in rows) else 0
+        changed = [r["name"] for r in rows if r["image"] == "changed"]
+        status = 1 if any(r["verdict"] == "REGRESSION" for r in rows) or \
+            (changed and not accept_image) else 0
+        if changed and accept_image:
+            _keep_images(imgs, base_dir / "baseline-images", b, n, changed)
+            summary["accepted_images"] = changed
     if save_baseline:
         base_dir.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(out, baseline)
+        if (base_dir / "baseline-images").exists():
+            shutil.rmtree(base_dir / "baseline-images")
+        if imgs.is_dir():
+            shutil.copytree(imgs, base_dir / "baseline-images")
         summary["baseline"] = str(baseline)
+    summary["history"] = str(history.record(Path(root) / dev, load_run(out), stamp))
     return summary, status
+
+
+def _keep_images(imgs: Path, dest: Path, base: dict, new: dict, names):
+    """--accept-image: the new images of `names` become the baseline's."""
+    doc = json.loads((dest.parent / "baseline.json").read_text())
+    for b in doc["benchmarks"]:
+        if b["name"] in names:
+            f = new[b["name"]]["extra"].get("image")
+            if f:
+                shutil.copyfile(imgs / f, dest / f)
+                b.setdefault("extra_info", {})["image"] = f
+    (dest.parent / "baseline.json").write_text(json.dumps(doc, indent=1))
+

@@ -431,23 +431,62 @@ def cmd_numerics(a):
 def cmd_bench(a):
     from . import bench
     try:
+        if a.history:
+            return _bench_history(a, bench)
+        if a.against is not None:
+            return _bench_against(a)
         summary, status = bench.bench(a.save_baseline, a.compare, a.threshold, a.alpha,
-                                      a.rounds, a.warmup, a.k, a.heavy, Path(a.results))
+                                      a.rounds or 9, a.warmup, a.k, a.heavy, Path(a.results),
+                                      accept_image=a.accept_image)
     except RuntimeError as e:
         print(f"error: {e}", file=sys.stderr)
         return 3
     text = [f"saved {summary['run']} ({summary['device']['cpu']}; {summary['device']['gl']})"]
     if "rows" in summary:
         cr = summary.get("control_ratio")
-        text.append(f"control (fixed CPU work) ratio new/base: {cr:.3f}" if cr else
-                    "no control benchmark in both runs: ratios are not normalised")
+        if cr:
+            text.append(f"control (fixed CPU work) new/base {cr:.3f}: how much the machine "
+                        "itself changed (reported, not divided out)")
         text.append(bench.format_rows(summary["rows"]))
-        text.append("REGRESSION found" if status else "no regression (threshold "
+        changed = [r["name"] for r in summary["rows"] if r["image"] == "changed"]
+        regress = any(r["verdict"] == "REGRESSION" for r in summary["rows"])
+        text.append(("REGRESSION found" if regress else "no regression") + f" (threshold "
                     f"{summary['threshold']:.0%}, Mann-Whitney p < {summary['alpha']})")
+        if changed:
+            text.append(f"{len(changed)} image(s) changed against the baseline" + (
+                ": accepted into the baseline" if a.accept_image else
+                " (exit 1; --accept-image takes a deliberate change)"))
     if summary.get("baseline"):
         text.append(f"baseline for this device: {summary['baseline']}")
     _emit(a, summary, "\n".join(text))
     return status
+
+
+def _bench_against(a):
+    from . import ab
+    say = _say(a, lambda i, n: f"  pair {i}/{n} done")
+    summary, status = ab.against(a.against or None, a.k, a.pairs, a.rounds or 3, a.warmup,
+                                 a.threshold, root=Path(a.results), progress=say)
+    text = [f"A = this checkout ({summary['head'][:12]}), B = {summary['against']} "
+            f"({summary['commit'][:12]}); {summary['pairs']} interleaved pairs of processes, "
+            f"{summary['rounds']} rounds each; A/B = geometric mean of the paired ratios, "
+            f"{summary['confidence']:.0%} percentile-bootstrap interval",
+            ab.format_rows(summary["rows"]),
+            ("REGRESSION or changed image found" if status else "no regression, no changed "
+             "image") + f" (regression: the interval above 1 + {summary['threshold']:g})"]
+    _emit(a, summary, "\n".join(text))
+    return status
+
+
+def _bench_history(a, bench):
+    from . import history
+    dev = Path(a.results) / bench.device_id(bench.device_fingerprint())
+    path, found = history.draw(dev, a.threshold)
+    text = [f"history of {len(history.load(dev))} runs: {path}"]
+    text += [f"  step in {n}: at {', '.join(c)}" for n, c in found.items()] or \
+        ["  no lasting step beyond the threshold"]
+    _emit(a, {"chart": str(path), "steps": found}, "\n".join(text))
+    return 0
 
 
 def cmd_gt(a):
@@ -689,15 +728,27 @@ def _add_numerics(sub):
 
 
 def _add_bench(sub):
-    bp = sub.add_parser("bench", help="regression benchmarks against this device's baseline")
+    bp = sub.add_parser("bench", help="regression benchmarks: against a git revision "
+                        "(interleaved), or against this device's baseline")
+    bp.add_argument("--against", nargs="?", const="", metavar="REF",
+                    help="run this checkout and REF (default: the merge base with main) "
+                    "interleaved, decide on paired ratios; exit 1 on a regression or a "
+                    "changed image")
+    bp.add_argument("--pairs", type=_number(int, 5, 1000), default=10,
+                    help="with --against: A/B pairs of processes, in random order")
     bp.add_argument("--save-baseline", action="store_true", help="make this run the baseline")
-    bp.add_argument("--compare", action="store_true", help="compare with the baseline; exit "
-                    "1 on a regression")
+    bp.add_argument("--compare", action="store_true", help="compare with the baseline (back "
+                    "to back, on a quiet machine); exit 1 on a regression or a changed image")
+    bp.add_argument("--accept-image", action="store_true", help="with --compare: a changed "
+                    "image is deliberate; it becomes the baseline's")
+    bp.add_argument("--history", action="store_true", help="draw every recorded run of this "
+                    "device over commits, steps marked (results/bench/<device>/history.png)")
     bp.add_argument("--threshold", type=_number(float, 0, 100, lo_open=True), default=0.2,
                     help="slowdown beyond which a significant change is a regression")
-    bp.add_argument("--alpha", type=FRACTION, default=0.01, help="Mann-Whitney significance")
-    bp.add_argument("--rounds", type=POSITIVE_INT, default=9, help="timed rounds per "
-                    "benchmark")
+    bp.add_argument("--alpha", type=FRACTION, default=0.01, help="with --compare: "
+                    "Mann-Whitney significance")
+    bp.add_argument("--rounds", type=POSITIVE_INT, help="timed rounds per benchmark "
+                    "(default: 9; 3 per process with --against)")
     bp.add_argument("--warmup", type=_number(int, 0, 1000), default=2, help="untimed rounds "
                     "first")
     bp.add_argument("-k", help="pytest -k selection of benchmarks")
@@ -782,8 +833,7 @@ EXAMPLES = {
              "--grid culling=none,cascade --gt-spp 64",
     "numerics": "dropbench numerics",
     "numerics solve": "dropbench numerics solve --input cases.csv --output roots.csv",
-    "bench": "dropbench bench --save-baseline   # then, after a change:  dropbench bench "
-             "--compare",
+    "bench": "dropbench bench --against HEAD~1 -k \"tess and 1e4\"",
     "gt": "dropbench gt tire-spray --target 0.99 --workers 2",
     "knobs": "dropbench knobs close-corner --sun 0.5,1 --roughness 0.01,0.05",
     "compare": "dropbench compare results/sweep-a results/sweep-b",

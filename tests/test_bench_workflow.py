@@ -24,7 +24,7 @@ def test_seeded_regression_caught_same_code_not(tmp_path):
     s2, st2 = bench.bench(do_compare=True, env_extra={"DROPBENCH_SEED_REGRESSION": "no-culling"},
                           **kw)
     assert st2 == 1 and s2["rows"][0]["verdict"] == "REGRESSION", s2["rows"]
-    assert s2["rows"][0]["normalized"] > 1.2 and s2["rows"][0]["p"] < 0.01
+    assert s2["rows"][0]["ratio"] > 1.2 and s2["rows"][0]["p"] < 0.01
     with open(s2["run"]) as f:
         run = json.load(f)
     extra = [b for b in run["benchmarks"] if "cascade" in b["name"]][0]["extra_info"]
@@ -40,3 +40,72 @@ def test_refuses_another_devices_baseline(tmp_path):
     base.write_text(json.dumps(doc))
     with pytest.raises(InputError, match="another device"):
         bench.bench(do_compare=True, **kw)
+
+
+def test_a_rounds_alpha_pair_that_cannot_reach_significance_is_refused(tmp_path):
+    from tests.conftest import run_cli
+    p = run_cli("bench", "--compare", "--rounds", "3", "--results", tmp_path)
+    assert p.returncode == 2 and p.stderr.count("\n") == 1, p.stderr
+    assert "--rounds" in p.stderr and "never reach p < 0.01" in p.stderr and "5" in p.stderr
+    assert bench.min_p(3) == pytest.approx(0.05) and bench.min_p(5) < 0.01
+
+
+def test_a_changed_image_is_reported_apart_from_speed_and_can_be_accepted(tmp_path):
+    kw = dict(rounds=2, warmup=0, alpha=0.5, select="test_gl and tess and spray and 1e3 and none",
+              root=tmp_path)
+    bench.bench(save_baseline=True, **kw)
+    s, st = bench.bench(do_compare=True, **kw)
+    assert st == 0 and [r["image"] for r in s["rows"]] == ["same"], s["rows"]
+    tint = {"DROPBENCH_SEED_REGRESSION": "tint"}
+    s, st = bench.bench(do_compare=True, env_extra=tint, **kw)
+    assert st == 1 and s["rows"][0]["image"] == "changed" and s["rows"][0]["image_ssim"] < 0.999
+    assert s["rows"][0]["verdict"] != "REGRESSION"          # speed is judged apart
+    s, st = bench.bench(do_compare=True, env_extra=tint, accept_image=True, **kw)
+    assert st == 0 and s["accepted_images"] == [s["rows"][0]["name"]]
+    s, st = bench.bench(do_compare=True, env_extra=tint, **kw)     # now it is the baseline's
+    assert st == 0 and s["rows"][0]["image"] == "same"
+    runs = sorted((tmp_path / s["device_id"] / "history").glob("*.json"))
+    assert len(runs) == 5
+
+
+def test_history_marks_a_lasting_step_not_one_noisy_run():
+    from harness.history import steps
+    assert steps([10, 10.5, 9.8, 20, 21, 19.5], 0.2) == [3]
+    assert steps([10, 10, 25, 10, 10], 0.2) == []              # one outlier, not a step
+    assert steps([10, 10, 10, 5], 0.2) == [3]                  # the last run counts
+
+
+def test_bootstrap_interval_and_verdicts():
+    from harness.ab import geometric_ci, verdict
+    g, lo, hi = geometric_ci([1.5, 1.52, 1.48, 1.51, 1.49, 1.5])
+    assert 1.48 < lo < g < hi < 1.52
+    assert verdict(lo, hi, 0.2) == "REGRESSION"
+    g, lo, hi = geometric_ci([0.9, 1.3, 1.0, 1.1, 0.95])
+    assert verdict(lo, hi, 0.2) == "same"
+    assert verdict(0.5, 0.7, 0.2) == "faster"
+
+
+def test_against_a_revision_from_the_cli_prints_one_json_document(tmp_path):
+    """`bench --against HEAD` (this checkout against its own commit): a table of ratios with
+    intervals, nothing but the JSON on stdout with --json, the worktree reused."""
+    import subprocess
+    from tests.conftest import run_cli
+    args = ["bench", "--against", "HEAD", "-k", "test_gl and impostor and cloud and 1e3 and none",
+            "--pairs", "5", "--rounds", "2", "--warmup", "0", "--threshold", "4",
+            "--results", tmp_path]      # (the false-positive rate is the slow test's job)
+    p = run_cli("--json", *args)
+    try:
+        assert p.returncode == 0, p.stderr
+        doc = json.loads(p.stdout)                       # the whole stdout is one document
+        (row,) = doc["rows"]
+        assert row["pairs"] == 5 and row["lo"] <= row["ratio"] <= row["hi"]
+        assert row["verdict"] == "same" and row["image"] == "same", row
+        p = run_cli(*args)
+        assert p.returncode == 0 and "interval" in p.stdout and "A/B" in p.stdout
+        assert len(list((tmp_path / "worktrees").iterdir())) == 1
+        p = run_cli("bench", "--against", "no-such-ref", "--results", tmp_path)
+        assert p.returncode == 2 and p.stderr.startswith("error: --against:")
+    finally:
+        for wt in (tmp_path / "worktrees").glob("*"):
+            subprocess.run(["git", "worktree", "remove", "--force", str(wt)],
+                           cwd=bench.REPO, capture_output=True)

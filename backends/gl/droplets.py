@@ -7,6 +7,8 @@ A frame runs the stages in order: opaque (-> probe) -> cull -> (draw layer -> co
 resolve."""
 from __future__ import annotations
 
+import os
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,6 +38,14 @@ class Accum:
     fbo: object
     color: object
     transmit: object        # alpha: coverage so far
+
+
+def _planted_slowdown(seconds: float) -> None:
+    """DROPBENCH_SEED_REGRESSION=slow:F: sleep so the frame takes F times as long — a
+    regression planted on purpose, to measure how often `bench` catches one."""
+    spec = os.environ.get("DROPBENCH_SEED_REGRESSION", "")
+    if spec.startswith("slow:"):
+        time.sleep(max(float(spec[5:]) - 1.0, 0.0) * seconds)
 
 
 class GLDropletBackend(Backend):
@@ -208,7 +218,10 @@ class GLDropletBackend(Backend):
     # -- one frame --------------------------------------------------------------------------
     def render(self) -> Frame:
         with self.ctx:                   # current again, whatever context was made since
-            return self._render()
+            t = time.perf_counter()
+            frame = self._render()
+            _planted_slowdown(time.perf_counter() - t)
+            return frame
 
     def _render(self) -> Frame:
         timer = Timer(self.ctx)

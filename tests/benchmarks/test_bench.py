@@ -3,6 +3,7 @@ inside the timed target (render() returns only once the image is read back). Eac
 carries droplets/s, primitives, kept/culled and the device string, and the droplet-region
 SSIM against a cached ground truth when one exists, so speed and accuracy regress together.
 10^4 and 10^5 are marked slow, 10^6 heavy; `dropbench bench` runs them with real rounds."""
+import os
 import time
 
 import numpy as np
@@ -35,6 +36,25 @@ def _gt_ssim(scene, image):
     return metrics.ssim(image, ref, mask)[1]
 
 
+def _store_image(name, image):
+    """DROPBENCH_BENCH_IMAGES=DIR: the frame's hash and a 4x-downsampled copy, for the image
+    gate (harness.ab.image_ssim); returns the file name, or None."""
+    folder = os.environ.get("DROPBENCH_BENCH_IMAGES")
+    if not folder:
+        return None
+    import hashlib
+    img = np.ascontiguousarray(image, np.float32)
+    if SEEDED == "tint":                 # a planted image change, for the image gate's test
+        img = img * np.float32(1.08)
+    h, w = (img.shape[0] // 4) * 4, (img.shape[1] // 4) * 4
+    small = img[:h, :w].reshape(h // 4, 4, w // 4, 4, 3).mean(axis=(1, 3))
+    f = hashlib.sha1(name.encode()).hexdigest()[:16] + ".npz"
+    os.makedirs(folder, exist_ok=True)
+    np.savez_compressed(os.path.join(folder, f), small=small.astype(np.float16),
+                        sha256=hashlib.sha256(img.tobytes()).hexdigest())
+    return f
+
+
 def _bench(benchmark, backend, scene, settings):
     b = load_backend(backend)()
     st = b.settings({**settings, "warmup": 0, "frames": 1})
@@ -49,6 +69,7 @@ def _bench(benchmark, backend, scene, settings):
         b.close()
     fr = frames[-1]
     med = benchmark.stats.stats.median if benchmark.stats else None
+    benchmark.extra_info["image"] = _store_image(benchmark.name, fr.image)
     passes = fr.counts.get("culling_passes", [])
     benchmark.extra_info.update(
         droplets=scene.count, device=fr.device, primitives=fr.counts.get("primitives"),
