@@ -1,10 +1,12 @@
 """Benchmark history: every bench run's medians under results/bench/<device>/history/, one
 file per run named by time and commit, and a chart of each benchmark over those runs with the
-steps marked (a change beyond the threshold between consecutive runs that the next run keeps)."""
+steps marked (a change of level beyond the threshold, see `steps`)."""
 from __future__ import annotations
 
 import json
 from pathlib import Path
+
+import numpy as np
 
 from . import fingerprint, output
 
@@ -24,18 +26,19 @@ def load(dev_dir: Path) -> list[dict]:
 
 
 def steps(values, threshold: float) -> list[int]:
-    """Indices i where values[i] / values[i-1] leaves [1/(1+t), 1+t] and values[i+1] (if
-    any) stays on the new side: a lasting step, not one noisy run."""
+    """Indices where the run's level changes beyond the threshold: the median of the (up to)
+    three runs from i against that of the three before, run i itself on the new side; one
+    outlier moves neither median. A step is marked once, at its first run; the newest run alone can only be told from noise
+    by the next one, so a change there is marked too."""
+    band = (1 / (1 + threshold), 1 + threshold)
     out = []
     for i in range(1, len(values)):
-        r = values[i] / values[i - 1]
-        if 1 / (1 + threshold) <= r <= 1 + threshold:
-            continue
-        if i + 1 < len(values):
-            r2 = values[i + 1] / values[i - 1]
-            if (r > 1) != (r2 > 1) or 1 / (1 + threshold) <= r2 <= 1 + threshold:
-                continue
-        out.append(i)
+        before = float(np.median(values[max(0, i - 3):i]))
+        after = float(np.median(values[i:i + 3]))
+        first = values[i] / before               # the step's own run is on the new side
+        if not band[0] <= after / before <= band[1] and not band[0] <= first <= band[1] \
+                and (after > before) == (first > 1) and (not out or out[-1] != i - 1):
+            out.append(i)
     return out
 
 

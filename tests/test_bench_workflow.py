@@ -32,7 +32,7 @@ def test_seeded_regression_caught_same_code_not(tmp_path):
 
 
 def test_refuses_another_devices_baseline(tmp_path):
-    kw = dict(rounds=3, warmup=0, select="test_control", root=tmp_path)
+    kw = dict(rounds=5, warmup=0, select="test_control", root=tmp_path)
     s0, _ = bench.bench(save_baseline=True, **kw)
     base = tmp_path / s0["device_id"] / "baseline.json"
     doc = json.loads(base.read_text())
@@ -51,7 +51,8 @@ def test_a_rounds_alpha_pair_that_cannot_reach_significance_is_refused(tmp_path)
 
 
 def test_a_changed_image_is_reported_apart_from_speed_and_can_be_accepted(tmp_path):
-    kw = dict(rounds=2, warmup=0, alpha=0.5, select="test_gl and tess and spray and 1e3 and none",
+    kw = dict(rounds=2, warmup=0, alpha=0.5, threshold=10,   # speed cannot decide here
+              select="test_gl and tess and spray and 1e3 and none",
               root=tmp_path)
     bench.bench(save_baseline=True, **kw)
     s, st = bench.bench(do_compare=True, **kw)
