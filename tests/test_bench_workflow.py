@@ -110,3 +110,42 @@ def test_against_a_revision_from_the_cli_prints_one_json_document(tmp_path):
         for wt in (tmp_path / "worktrees").glob("*"):
             subprocess.run(["git", "worktree", "remove", "--force", str(wt)],
                            cwd=bench.REPO, capture_output=True)
+
+
+ERROR_RATE_SELECT = "test_gl and 1e3"          # 8 GL benchmarks, about 20 ms a frame each
+
+
+@pytest.mark.slow
+def test_measured_error_rates_of_the_interleaved_gate(tmp_path):
+    """`--against HEAD` on unchanged code, three times: at most 1 false positive in 20
+    benchmark comparisons (24 here); with a regression planted in A's GL render path (a sleep
+    making each frame 1.5x and 2x as long), at least 19 in 20 caught. Writes the counts to
+    DROPBENCH_ERROR_RATES (a JSON file) when set, for the record."""
+    import os
+    from harness import ab
+    runs = {"unchanged": {}, "slow:1.5": {"DROPBENCH_SEED_REGRESSION": "slow:1.5"},
+            "slow:2": {"DROPBENCH_SEED_REGRESSION": "slow:2"}}
+    counts = {}
+    try:
+        for name, env in runs.items():
+            flagged, total, ratios = 0, 0, []
+            for rep in range(3):
+                s, _ = ab.against("HEAD", ERROR_RATE_SELECT, pairs=10, rounds=3, warmup=1,
+                                  root=tmp_path, env_a=env, seed=rep)
+                flagged += sum(r["verdict"] == "REGRESSION" for r in s["rows"])
+                total += len(s["rows"])
+                ratios += [round(r["ratio"], 3) for r in s["rows"]]
+            counts[name] = {"flagged": flagged, "comparisons": total, "ratios": ratios}
+    finally:
+        import subprocess
+        for wt in (tmp_path / "worktrees").glob("*"):
+            subprocess.run(["git", "worktree", "remove", "--force", str(wt)],
+                           cwd=bench.REPO, capture_output=True)
+    if os.environ.get("DROPBENCH_ERROR_RATES"):
+        with open(os.environ["DROPBENCH_ERROR_RATES"], "w") as f:
+            json.dump({"device": bench.device_fingerprint(), **counts}, f, indent=1)
+    u = counts["unchanged"]
+    assert u["comparisons"] >= 20 and u["flagged"] / u["comparisons"] <= 1 / 20, counts
+    for name in ("slow:1.5", "slow:2"):
+        c = counts[name]
+        assert c["flagged"] / c["comparisons"] >= 19 / 20, counts
