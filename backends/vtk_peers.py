@@ -210,9 +210,12 @@ class _VTKPeer(Backend):
         sun.SetColor(*(irr / max(irr.max(), 1e-9)))
         sun.SetIntensity(float(irr.max()) / np.pi)    # a Lambert surface facing it: E / pi
         ren.AddLight(sun)
+        self.mapper_name = None
         if len(scene.droplets):
             actor = rc.vtkActor()
-            actor.SetMapper(self._mapper(_droplet_points(scene)))
+            mapper = self._mapper(_droplet_points(scene))
+            self.mapper_name = type(mapper).__name__
+            actor.SetMapper(mapper)
             self._material(actor.GetProperty(), scene, settings)
             ren.AddActor(actor)
             if settings["lighting"] == "pbr" and cube is not None:
@@ -227,7 +230,6 @@ class _VTKPeer(Backend):
         if settings["opacity"] < 1:
             ren.UseDepthPeelingOn()
             ren.SetMaximumNumberOfPeels(8)
-        self.ren = ren
         self.win.Render()                      # compile shaders, upload, bake IBL maps
         self.device = _renderer_string(self.win)
 
@@ -279,8 +281,7 @@ class _VTKPeer(Backend):
         return Frame(img.astype(np.float32), {"render": (t1 - t0) * 1e3,
                                              "readback": (t2 - t1) * 1e3},
                      {"droplets": len(self.scene.droplets)}, self.device,
-                     extra={"vtk_mapper": type(self.ren.GetActors().GetLastActor().GetMapper())
-                            .__name__ if len(self.scene.droplets) else None})
+                     extra={"vtk_mapper": self.mapper_name})
 
     def close(self) -> None:
         win = getattr(self, "win", None)
@@ -293,7 +294,6 @@ class VTKSphereBackend(_VTKPeer):
     """vtkOpenGLSphereMapper: each droplet a ray-cast sphere impostor of its radius."""
 
     def _mapper(self, poly):
-        _, _, rc = _vtk()
         from vtkmodules.vtkRenderingOpenGL2 import vtkOpenGLSphereMapper
         m = vtkOpenGLSphereMapper()
         m.SetInputData(poly)

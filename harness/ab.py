@@ -14,7 +14,6 @@ Each benchmark's image is compared too: SSIM of A's against B's below IMAGE_SSIM
 from __future__ import annotations
 
 import filecmp
-import json
 import subprocess
 import sys
 import tempfile

@@ -11,7 +11,6 @@ import pytest
 
 from backends.base import registry
 from harness import metrics
-from scenes import Scene
 from scenes.io import scene_from_arg
 from scenes.model import Camera, Droplets
 from tests.conftest import run_cli
