@@ -221,11 +221,14 @@ def test_csv_vtp_and_hdf5_scenes_run_and_sweep(tmp_path):
         img = np.load(tmp_path / "r" / suffix / "gl-impostor" / "coverage.npy")
         assert img.sum() > 0                                       # droplets in view
     assert len(ids) == 1           # the same droplets, whichever file they came from
-    p = run_cli("sweep", tmp_path / "vtp.toml", "--no-gt", "--backend", "gl-impostor",
-                "--grid", "supersample=1,2", "--results", tmp_path / "r", "--name", "sw")
-    assert p.returncode == 0, p.stderr
-    sw = json.loads((tmp_path / "r" / "sw" / "sweep.json").read_text())
-    assert [pt["entries"]["gl-impostor"]["status"] for pt in sw["points"]] == ["ok", "ok"]
+    for suffix in files:
+        p = run_cli("sweep", tmp_path / f"{suffix}.toml", "--no-gt", "--backend", "gl-impostor",
+                    "--grid", "supersample=1,2", "--results", tmp_path / "r", "--name",
+                    f"sw-{suffix}")
+        assert p.returncode == 0, p.stderr
+        sw = json.loads((tmp_path / "r" / f"sw-{suffix}" / "sweep.json").read_text())
+        assert [pt["entries"]["gl-impostor"]["status"] for pt in sw["points"]] == ["ok", "ok"]
+        assert all(pt["entries"]["gl-impostor"]["scene"]["droplets"] == N for pt in sw["points"])
 
 
 def test_a_vof_rectilinear_grid_uses_its_own_cell_sizes(tmp_path):
