@@ -49,6 +49,13 @@ def _vtk_points():
     return pts, arr
 
 
+def _vtk_write(writer, path, data):
+    w = writer()
+    w.SetFileName(str(path))
+    w.SetInputData(data)
+    assert w.Write() == 1
+
+
 def write_vtp(path):
     from vtkmodules.vtkCommonDataModel import vtkPolyData
     from vtkmodules.vtkIOXML import vtkXMLPolyDataWriter
@@ -56,10 +63,7 @@ def write_vtp(path):
     pd = vtkPolyData()
     pd.SetPoints(pts)
     pd.GetPointData().AddArray(arr)
-    w = vtkXMLPolyDataWriter()
-    w.SetFileName(str(path))
-    w.SetInputData(pd)
-    assert w.Write() == 1
+    _vtk_write(vtkXMLPolyDataWriter, path, pd)
 
 
 def write_vtu(path, legacy=False):
@@ -70,10 +74,7 @@ def write_vtu(path, legacy=False):
     ug = vtkUnstructuredGrid()
     ug.SetPoints(pts)
     ug.GetPointData().AddArray(arr)
-    w = vtkUnstructuredGridWriter() if legacy else vtkXMLUnstructuredGridWriter()
-    w.SetFileName(str(path))
-    w.SetInputData(ug)
-    assert w.Write() == 1
+    _vtk_write(vtkUnstructuredGridWriter if legacy else vtkXMLUnstructuredGridWriter, path, ug)
 
 
 def write_h5(path):
@@ -162,10 +163,7 @@ def write_vti(path, vof, spacing, origin, name="alpha.water"):
     arr = numpy_to_vtk(np.ascontiguousarray(vof.transpose(2, 1, 0)).ravel())  # x fastest
     arr.SetName(name)
     img.GetCellData().AddArray(arr)
-    w = vtkXMLImageDataWriter()
-    w.SetFileName(str(path))
-    w.SetInputData(img)
-    assert w.Write() == 1
+    _vtk_write(vtkXMLImageDataWriter, path, img)
 
 
 def test_a_vof_image_yields_the_droplets_the_rule_says(tmp_path):
@@ -249,10 +247,7 @@ def test_a_vof_rectilinear_grid_uses_its_own_cell_sizes(tmp_path):
     arr = numpy_to_vtk(np.ascontiguousarray(vof.transpose(2, 1, 0)).ravel(), deep=True)
     arr.SetName("vof")
     g.GetCellData().AddArray(arr)
-    w = vtkXMLRectilinearGridWriter()
-    w.SetFileName(str(tmp_path / "f.vtr"))
-    w.SetInputData(g)
-    assert w.Write() == 1
+    _vtk_write(vtkXMLRectilinearGridWriter, tmp_path / "f.vtr", g)
     d = read(tmp_path / "f.vtr")
     assert len(d) == 2
     for (i, j, k), v in planted.items():
