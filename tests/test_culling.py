@@ -95,9 +95,11 @@ def test_surface_crossing_case_is_detected_and_does_not_pop():
     assert crossing.sum() >= 50
     base = render(scene, composite="transmit", peel_layers=4)
     for mode in MODES:
-        fr = render(scene, composite="transmit", peel_layers=4, culling=mode)
+        fr = render(scene, composite="transmit", peel_layers=4, culling=mode, count_crossing=1)
         assert np.abs(fr.image - base.image).max() <= 1e-6, mode
         assert fr.counts["surface_crossing"] == int(crossing.sum())
+    fr = render(scene, composite="transmit", peel_layers=4, culling="cascade")
+    assert fr.counts["surface_crossing"] is None            # not asked: not computed
 
 
 def test_small_px_culls_by_projected_size():

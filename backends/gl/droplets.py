@@ -68,6 +68,11 @@ class GLDropletBackend(Backend):
         "small_px": Option(0.0, "cull droplets whose projected radius is below this many "
                            "pixels (0 = off); works with every culling mode", float, lo=0,
                            hi=1000),
+        # a diagnostic, off the prepared path unless asked: it was 15.5 s of the 15.7 s
+        # prepare of tire spray 10^6 with culling on (CPU point-triangle distances)
+        "count_crossing": Option(0, "1: count the droplets whose sphere crosses an occluder "
+                                 "surface (the case culling could let pop) into "
+                                 "counts.surface_crossing", int, lo=0, hi=1),
         "coverage": Option("raster", "a droplet's share of a pixel: 'raster' (the pixel "
                            "centre is in or out, the paper) or 'analytic' (the exact area of "
                            "its projected disc in the pixel, blended; needs peel layers to "
@@ -187,9 +192,10 @@ class GLDropletBackend(Backend):
         draw into batches."""
         ctx, ss = self.ctx, settings["supersample"]
         from scenes.visibility import surface_crossing
-        # the case the paper's culling lets pop: counted where culling is on
+        # the case the paper's culling lets pop: counted only when asked (it costs seconds)
         culls = settings["culling"] != "none"
-        self.crossing = int(surface_crossing(scene).sum()) if scene.occluders and culls else 0
+        self.crossing = (int(surface_crossing(scene).sum()) if scene.occluders else 0) \
+            if settings["count_crossing"] else None
         self.culler = None
         if culls or settings["small_px"] > 0:
             self.culler = Culler(ctx, settings["culling"], settings["small_px"] * ss,
