@@ -61,14 +61,15 @@ def changed_settings(backend: str, settings: dict) -> dict:
     return {k: v for k, v in settings.items() if k not in d or d[k] != v}
 
 
-def _label(name: str, values: dict, all_settings: dict, varying) -> str:
-    """The grid values that reach this backend (a key it has no option for does not) and
-    its settings that differ from the defaults."""
+def _label(name: str, values: dict, all_settings: dict, varying, first=()) -> str:
+    """The settings named in `first` (always), the grid values that reach this backend (a key
+    it has no option for does not) and its settings that differ from the defaults."""
     from .runs import SCENE_KEYS
-    settings = changed_settings(name, all_settings)
-    shown = {k: values[k] for k in varying if k in values and (
-        k in SCENE_KEYS or k in all_settings or k.startswith(name + "."))}
-    shown.update({k: v for k, v in settings.items() if k not in shown})
+    shown = {k: all_settings[k] for k in first if k in all_settings}
+    shown.update({k: values[k] for k in varying if k in values and k not in shown and (
+        k in SCENE_KEYS or k in all_settings or k.startswith(name + "."))})
+    shown.update({k: v for k, v in changed_settings(name, all_settings).items()
+                  if k not in shown})
     return ", ".join(f"{k}={v}" for k, v in shown.items())
 
 
@@ -155,15 +156,13 @@ def _bins(rows) -> dict:
         for r in sel]}
 
 
-def _culling(rows) -> list[dict]:
+def _culling(rows, varying) -> list[dict]:
     out = []
     for r in rows:
         passes = r.get("counts", {}).get("culling_passes") if r["status"] == "ok" else None
         if passes and "culling" in r["settings"]:
-            keys = ("culling", "peel_layers", "small_px")     # always shown: they decide it
-            rest = [x for x in r["label"].split(", ") if x and x.split("=")[0] not in keys]
-            label = ", ".join([*(f"{k}={r['settings'][k]}" for k in keys
-                                 if k in r["settings"]), *rest])
+            label = _label(r["backend"], r["values"], r["settings"], varying,
+                           first=("culling", "peel_layers", "small_px"))   # they decide it
             out.append({"backend": r["backend"], "label": label, "frame_ms": r["frame_ms"],
                         "passes": "; ".join(f"{q['name']}: {q['kept']} / {q['culled']}"
                                             for q in passes)})
@@ -307,7 +306,7 @@ def _render(title: str, summary: dict, points: list, base: Path, grid=None) -> s
            "charts": {"speed": charts.speed_error(rows, key), "scaling": charts.scaling(rows),
                       "culling": charts.culling_speedup(rows, varying),
                       "bins": charts.radius_bins(rows)},
-           "culling": _culling(rows), "split": _split(points), "box": BOX_PX,
+           "culling": _culling(rows, varying), "split": _split(points), "box": BOX_PX,
            "images": [_point_images(p, base, f"gt-{i}", i == len(points) - 1)
                       for i, p in enumerate(points)]}
     return _env().get_template("report.html.j2").render(ctx)

@@ -14,17 +14,9 @@ from harness import metrics
 from scenes.io import scene_from_arg
 from scenes.model import Camera, Droplets
 from tests.conftest import run_cli
+from tests.gl_helpers import render
 
 pytestmark = [pytest.mark.gl, pytest.mark.vtk]
-
-
-def _render(cls, scene, **given):
-    b = cls()
-    try:
-        b.prepare(scene, b.settings({"warmup": 0, "frames": 1, **given}))
-        return b.render()
-    finally:
-        b.close()
 
 
 def _peers():
@@ -49,9 +41,9 @@ def test_the_peers_are_registered_as_entry_points():
 def test_the_opaque_scene_matches_gl():
     """Camera, occluder meshes, checker textures and skybox as GL draws them."""
     scene = _null(scene_from_arg("tire-spray", 100, 0, (320, 180)))
-    gl = _render(_gl(), scene).image
+    gl = render(scene, _gl()).image
     for cls in _peers():
-        f = _render(cls, scene)
+        f = render(scene, cls)
         assert f.image.shape == gl.shape
         ssim = metrics.ssim(f.image, gl)[0]
         assert ssim >= 0.99, (cls.__name__, ssim)
@@ -74,13 +66,13 @@ def test_one_droplet_has_the_silhouette_gl_draws():
     """GL's silhouette is its coverage (a refracting droplet can look like its background);
     VTK's, the pixels its shaded sphere changes."""
     scene = _one_droplet()
-    ref = _render(_gl(), scene).coverage > 0.5
+    ref = render(scene, _gl()).coverage > 0.5
     assert 1000 < ref.sum() < ref.size / 2
     yy, xx = np.nonzero(ref)
     for cls in _peers():
         for lighting in ("pbr", "phong"):
-            m = _mask(_render(cls, scene, lighting=lighting).image,
-                      _render(cls, _null(scene)).image)
+            m = _mask(render(scene, cls, lighting=lighting).image,
+                      render(_null(scene), cls).image)
             iou = (m & ref).sum() / (m | ref).sum()
             assert iou >= 0.95, (cls.__name__, lighting, iou)
             y, x = np.nonzero(m)                  # pixel-aligned: the same centre

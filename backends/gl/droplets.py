@@ -40,12 +40,12 @@ class Accum:
     transmit: object        # alpha: coverage so far
 
 
-def _planted_slowdown(seconds: float) -> None:
-    """DROPBENCH_SEED_REGRESSION=slow:F: sleep so the frame takes F times as long — a
-    regression planted on purpose, to measure how often `bench` catches one."""
+def planted_slowdown() -> float:
+    """DROPBENCH_SEED_REGRESSION=slow:F -> F - 1 (else 0): each frame then sleeps F - 1 times
+    its own time — a regression planted on purpose, to measure how often `bench` catches
+    one. Read once per prepare, not per frame."""
     spec = os.environ.get("DROPBENCH_SEED_REGRESSION", "")
-    if spec.startswith("slow:"):
-        time.sleep(max(float(spec[5:]) - 1.0, 0.0) * seconds)
+    return max(float(spec[5:]) - 1.0, 0.0) if spec.startswith("slow:") else 0.0
 
 
 class GLDropletBackend(Backend):
@@ -120,6 +120,7 @@ class GLDropletBackend(Backend):
     # -- set-up -----------------------------------------------------------------------------
     def prepare(self, scene: Scene, settings: dict) -> None:
         self.scene, self.s = scene, settings
+        self.slowdown = planted_slowdown()
         dev = settings["device"] if settings["device"] >= 0 else egl_device_env()
         self.ctx = create_context(dev)
         self.device = device_string(self.ctx)
@@ -226,7 +227,8 @@ class GLDropletBackend(Backend):
         with self.ctx:                   # current again, whatever context was made since
             t = time.perf_counter()
             frame = self._render()
-            _planted_slowdown(time.perf_counter() - t)
+            if self.slowdown:
+                time.sleep(self.slowdown * (time.perf_counter() - t))
             return frame
 
     def _render(self) -> Frame:
