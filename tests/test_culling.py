@@ -76,7 +76,7 @@ def test_kept_set_is_a_superset_of_the_visible(mode):
     b = GLTessBackend()
     b.prepare(scene, b.settings({"culling": mode, "composite": "transmit", "warmup": 0}))
     b.render()
-    kept = b.culler.kept_ids(0)
+    kept = b.kept_ids(0)
     size = b.size
     b.close()
     visible = np.flatnonzero(_visible_droplets(scene, size))

@@ -5,21 +5,56 @@ import pytest
 from backends.gl_impostor import GLImpostorBackend
 from harness.metrics import droplet_mask, ssim
 from scenes.generators import HARD_CASES, generate
+from scenes import Droplets, Scene
+from scenes.model import Camera
 from tests.gl_helpers import CULLING_MODES, render, silhouette_distance_px, single
 
 pytestmark = pytest.mark.gl
 
 
-@pytest.mark.parametrize("case", ["centre", "close-corner"])
-def test_silhouette_within_quarter_pixel(case):
-    scene = single((0.1, -0.05, 0), 0.3) if case == "centre" else \
-        generate("hard-cases", 1, 0, params={"case": "close-corner"})
-    fr = render(scene, backend=GLImpostorBackend)
+@pytest.mark.parametrize("impostor", ["sprite", "quad"])
+@pytest.mark.parametrize("case", ["centre", "close-corner", "sub-pixel"])
+def test_silhouette_within_quarter_pixel(case, impostor):
+    scene = {"centre": lambda: single((0.1, -0.05, 0), 0.3),
+             "sub-pixel": lambda: single((0.1, -0.05, 0), 0.3,
+                                         cam=Camera(position=(0, 0, 3), target=(0, 0, 0),
+                                                    resolution=(40, 30))),
+             "close-corner": lambda: generate("hard-cases", 1, 0,
+                                              params={"case": "close-corner"})}[case]()
+    fr = render(scene, backend=GLImpostorBackend, impostor=impostor)
     dist = silhouette_distance_px(scene)
     cov = fr.coverage > 0.5
     assert dist[cov].max() <= 0.25
     assert dist[~cov].min() >= -0.25
-    assert cov.sum() > 100
+    assert cov.sum() > (100 if case != "sub-pixel" else 8)
+
+
+def test_sprites_draw_what_quads_draw_and_large_droplets_fall_back_to_quads():
+    """The point-sprite impostor (no geometry shader) against the geometry-shader quads: the
+    same pixels, the same peeling; a droplet larger than the driver's largest point is drawn
+    as a quad in the same frame (counts['groups'])."""
+    spray = generate("tire-spray", 3000, 2, resolution=(320, 180), params={"radius_mm": 6})
+    big = generate("hard-cases", 1, 0, params={"case": "close-corner"}, resolution=(1280, 720))
+    cam = spray.camera
+    eye = np.asarray(cam.position, float)
+    ahead = np.asarray(cam.target, float) - eye
+    near = eye + 0.3 * ahead / np.linalg.norm(ahead)     # ~300 px across at 320 x 180
+    mixed = Scene("mixed", cam, Droplets(np.vstack([spray.droplets.centers, near]),
+                                         np.append(spray.droplets.radii, 0.1)),
+                  occluders=spray.occluders, environment=spray.environment, sun=spray.sun,
+                  material=spray.material)
+    for scene, groups in ((spray, {"sprites": 3000}), (big, {"quads": 1}),
+                          (mixed, {"sprites": 3000, "quads": 1})):
+        kw = dict(composite="transmit", peel_layers=3)
+        sprite = render(scene, backend=GLImpostorBackend, impostor="sprite", **kw)
+        quad = render(scene, backend=GLImpostorBackend, impostor="quad", **kw)
+        assert sprite.counts["groups"] == groups
+        assert quad.counts["groups"] == {"quads": scene.count}
+        differ = np.abs(sprite.image - quad.image).max(-1) > 1e-5
+        assert differ.mean() <= 1e-3, (scene.name, differ.sum())    # float ties at silhouettes
+        assert sprite.coverage.sum() > 0
+        assert sprite.counts["samples_per_layer"][0] == \
+            pytest.approx(quad.counts["samples_per_layer"][0], rel=1e-3)
 
 
 def test_tess_converges_to_the_impostor_as_lod_refines(record_property):

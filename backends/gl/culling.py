@@ -18,15 +18,18 @@ FORMAT = ("4f 1u", "in_droplet", "in_id")                  # centre, radius; dro
 STRIDE = 20
 
 
-def droplet_records(centers, radii) -> bytes:
-    """The droplet attribute format every pass reads and the culling passes write."""
+def droplet_records(centers, radii, ids=None) -> bytes:
+    """The droplet attribute format every pass reads and the culling passes write; ids are
+    the droplets' indices in the scene (default 0..n-1)."""
     rec = np.zeros(len(radii), dtype=[("c", "<f4", 3), ("r", "<f4"), ("id", "<u4")])
-    rec["c"], rec["r"], rec["id"] = centers, radii, np.arange(len(radii), dtype=np.uint32)
+    rec["c"], rec["r"] = centers, radii
+    rec["id"] = np.arange(len(radii)) if ids is None else ids
     return rec.tobytes() if len(rec) else b"\0" * STRIDE
 
 
 class Culler:
-    def __init__(self, ctx, mode, small_px, n, size, uniforms, opaque_depth):
+    def __init__(self, ctx, mode, small_px, n, size, uniforms, opaque_depth, hiz=None):
+        """hiz: another culler's max-depth pyramid of the same opaque depth, to share."""
         self.ctx, self.mode, self.n, self.size = ctx, mode, n, size
         self.opaque_depth = opaque_depth
         occl = mode in ("occlusion", "cascade", "occlusion-hiz")
@@ -45,23 +48,29 @@ class Culler:
         cap = max(n, 1) * STRIDE
         self.kept = [ctx.buffer(reserve=cap), ctx.buffer(reserve=cap)]
         self.cmds = []
-        self.hiz = None
-        if mode == "occlusion-hiz":
+        self.hiz, self.owns_hiz = hiz, False
+        if mode == "occlusion-hiz" and hiz is None:
             import moderngl
+            self.owns_hiz = True
             self.hiz = ctx.texture(size, 1, dtype="f4")
             self.hiz.build_mipmaps()
             self.hiz.filter = (moderngl.NEAREST_MIPMAP_NEAREST, moderngl.NEAREST)
             self.levels = uni["u_hiz_levels"]
             self.hiz_prog = compute(ctx, "hiz.comp")
 
+    def hiz_source(self):
+        """The max-depth pyramid this culler builds (None without one), for sharing."""
+        return self.hiz if self.owns_hiz else None
+
     def _cmd(self, k):
         while len(self.cmds) <= k:
             self.cmds.append(self.ctx.buffer(reserve=16))
         return self.cmds[k]
 
-    def build_hiz(self):
-        if self.hiz is None:
-            return
+    def build_hiz(self) -> bool:
+        """Build the max-depth pyramid if this culler owns it; True when it did."""
+        if not self.owns_hiz:
+            return False
         ctx = self.ctx
         w, h = self.size
         bind({"opaque_depth": self.opaque_depth})
@@ -73,6 +82,7 @@ class Culler:
             self.hiz.bind_to_image(1, read=False, write=True, level=lv)
             self.hiz_prog.run((lw + 7) // 8, (lh + 7) // 8, 1)
             ctx.memory_barrier()
+        return True
 
     def first_pass(self, vao_all):
         """All droplets -> kept[0]; returns (buffer, command) for the layer-0 draw."""

@@ -3,13 +3,18 @@ layer (Everitt, composited front to back with RGB transmittance), the culling pa
 resolve. A backend says how a droplet becomes fragments: `stages`, `draw_mode`, `defines`,
 `uniforms`; the shading library (shaders/droplet_shading.glsl) is the same for all.
 
+The droplets are drawn in groups (`DropletGroup`): each has its own buffer, programs and culler,
+because a dynamic branch between two shading models costs both on a SIMD rasteriser such as
+llvmpipe (measured: an untaken branch to the full model cost 2.3 s of a 3.2 s 10^6 frame), so a
+droplet is given the program it needs before the frame, from its projected size.
+
 A frame runs the stages in order: opaque (-> probe) -> cull -> (draw layer -> compose)* ->
 resolve."""
 from __future__ import annotations
 
 import os
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -38,6 +43,32 @@ class Accum:
     fbo: object
     color: object
     transmit: object        # alpha: coverage so far
+
+
+@dataclass
+class GroupSpec:
+    """What a backend asks for: the droplets (indices) one program pair draws."""
+    name: str
+    ids: np.ndarray
+    stages: dict
+    draw_mode: str
+    defines: dict
+    uniforms: dict = field(default_factory=dict)     # for this group's programs only
+
+
+@dataclass
+class DropletGroup:
+    """One group as set up: its records, the layer-0 and peeling programs, culler, batches."""
+    name: str
+    ids: np.ndarray
+    draw_mode: str
+    vbo: object
+    progs: list
+    culler: object = None
+    batch: int = 1
+    split: object = None
+    n_cmds: int = 0
+    split_cmds: object = None
 
 
 def planted_slowdown() -> float:
@@ -99,6 +130,11 @@ class GLDropletBackend(Backend):
     def uniforms(self, scene, settings) -> dict:
         return {}
 
+    def groups(self, scene, settings) -> list[GroupSpec]:
+        """The droplet groups and how each is drawn; one group of every droplet unless a
+        backend splits them."""
+        return [GroupSpec("droplets", np.arange(scene.count), self.stages, self.draw_mode, {})]
+
     def patch_batch(self, scene, settings) -> int:
         """Droplets per draw call; unlimited unless a backend's draws must be split."""
         return max(scene.count, 1)
@@ -135,7 +171,8 @@ class GLDropletBackend(Backend):
         self._prepare_culling(scene, settings)
 
     def _compile(self, scene, settings):
-        """The droplet programs (layer 0, and later layers that peel), compose, resolve."""
+        """Each group's droplet programs (layer 0, and later layers that peel), compose,
+        resolve."""
         ctx, m, sun = self.ctx, scene.material, scene.sun
         self.defs = {"HAS_ENV": self.opaque.has_env, "HAS_SUN": max(sun.irradiance) > 0,
                      "HAS_DIFFUSE": m.diffuse_weight > 0,
@@ -148,8 +185,7 @@ class GLDropletBackend(Backend):
                      "SHADE_GRID": ({1: None, 4: 2, 9: 3}[settings["shade_samples"]]
                                     if settings["coverage"] == "analytic" else None),
                      **self.defines(settings)}
-        self.progs = [program(ctx, {**self.defs, "PEEL": False}, **self.stages),
-                      program(ctx, {**self.defs, "PEEL": True}, **self.stages)]
+        specs = self.groups(scene, settings)
         self.uni = {**camera_uniforms(scene), "u_frustum": frustum_uniform(scene),
                     "u_ior": m.ior, "u_rough": m.roughness,
                     "u_sun_dir": tuple(np.asarray(sun.direction) / np.linalg.norm(sun.direction)),
@@ -158,15 +194,25 @@ class GLDropletBackend(Backend):
                     "u_inv_view_proj": inv_view_proj(scene),
                     **(self.probe.uniforms() if self.probe is not None else {}),
                     **self.uniforms(scene, settings)}
-        set_uniforms(self.progs, self.uni)
+        d = scene.droplets
+        self.groups_ = []
+        for spec in specs:
+            if len(spec.ids) == 0:
+                continue
+            defs = {**self.defs, **spec.defines}
+            progs = [program(ctx, {**defs, "PEEL": False}, **spec.stages),
+                     program(ctx, {**defs, "PEEL": True}, **spec.stages)]
+            set_uniforms(progs, spec.uniforms)
+            vbo = ctx.buffer(droplet_records(d.centers[spec.ids], d.radii[spec.ids], spec.ids))
+            self.groups_.append(DropletGroup(spec.name, spec.ids, spec.draw_mode, vbo, progs))
+        if self.groups_:                 # an empty scene has no droplet program
+            set_uniforms([p for g in self.groups_ for p in g.progs], self.uni)
         self.compose = program(ctx, None, vertex_shader="fullscreen.vert",
                                fragment_shader="compose.frag")
         self.resolve = program(ctx, None, vertex_shader="fullscreen.vert",
                                fragment_shader="resolve.frag")
         self.compose_vao = ctx.vertex_array(self.compose, [])
         self.resolve_vao = ctx.vertex_array(self.resolve, [])
-        d = scene.droplets
-        self.vbo = ctx.buffer(droplet_records(d.centers, d.radii))
         self._vaos = {}
 
     def _allocate(self):
@@ -189,38 +235,46 @@ class GLDropletBackend(Backend):
         self.out_fbo = ctx.framebuffer([self.out_tex])
 
     def _prepare_culling(self, scene, settings):
-        """The culler (if any), the draw batch, and the compute shader that splits a culled
-        draw into batches."""
+        """Each group's culler (if any) and draw batch, and the compute shader that splits a
+        culled draw into batches."""
         ctx, ss = self.ctx, settings["supersample"]
         from scenes.visibility import surface_crossing
         # the case the paper's culling lets pop: counted only when asked (it costs seconds)
-        culls = settings["culling"] != "none"
+        culls = settings["culling"] != "none" or settings["small_px"] > 0
         self.crossing = (int(surface_crossing(scene).sum()) if scene.occluders else 0) \
             if settings["count_crossing"] else None
-        self.culler = None
-        if culls or settings["small_px"] > 0:
-            self.culler = Culler(ctx, settings["culling"], settings["small_px"] * ss,
-                                 scene.count, self.size,
-                                 {**camera_uniforms(scene), "u_frustum": self.uni["u_frustum"],
-                                  "u_px_scale": scene.camera.px_scale * ss},
-                                 self.opaque.depth)
         ctx.patch_vertices = 1
-        self.batch = self.patch_batch(scene, settings)
-        self.split = None
-        if self.culler is not None and self.batch < max(scene.count, 1):
-            self.split = compute(ctx, "split.comp")
-            self.n_cmds = -(-scene.count // self.batch)
-            self.split_cmds = ctx.buffer(reserve=20 * self.n_cmds)
-            self.split["u_batch"].value = self.batch
-            self.split["u_commands"].value = self.n_cmds
+        batch = self.patch_batch(scene, settings)
+        hiz = None
+        for g in self.groups_:
+            n = len(g.ids)
+            if culls:
+                g.culler = Culler(ctx, settings["culling"], settings["small_px"] * ss, n,
+                                  self.size,
+                                  {**camera_uniforms(scene), "u_frustum": self.uni["u_frustum"],
+                                   "u_px_scale": scene.camera.px_scale * ss},
+                                  self.opaque.depth, hiz)
+                hiz = hiz or g.culler.hiz_source()
+            g.batch = min(batch, n)
+            if g.culler is not None and g.batch < n:
+                g.split = compute(ctx, "split.comp")
+                g.n_cmds = -(-n // g.batch)
+                g.split_cmds = ctx.buffer(reserve=20 * g.n_cmds)
+                g.split["u_batch"].value = g.batch
+                g.split["u_commands"].value = g.n_cmds
 
-    def vao(self, prog, buf=None):
-        """Vertex array of a program over the droplets (buf None) or a culled list."""
+    def vao(self, g: DropletGroup, prog, buf=None):
+        """Vertex array of a program over a group's droplets (buf None) or a culled list."""
         key = (id(prog), buf)
         if key not in self._vaos:
-            src = self.vbo if buf is None else self.culler.kept[buf]
+            src = g.vbo if buf is None else g.culler.kept[buf]
             self._vaos[key] = self.ctx.vertex_array(prog, [(src, *FORMAT)])
         return self._vaos[key]
+
+    def kept_ids(self, k: int) -> np.ndarray:
+        """Indices of the droplets culling pass k kept, over every group (for tests)."""
+        return np.sort(np.concatenate([np.zeros(0, np.uint32)] +
+                                      [g.culler.kept_ids(k) for g in self.groups_]))
 
     # -- one frame --------------------------------------------------------------------------
     def render(self) -> Frame:
@@ -238,18 +292,21 @@ class GLDropletBackend(Backend):
         if self.probe is not None:
             self.probe.draw()
             timer.lap("probe")
-        draw = self._cull_first(timer)
-        passes = int(draw is not None)
+        culls = any(g.culler is not None for g in self.groups_)
+        cascade = any(g.culler is not None and g.culler.later is not None
+                      for g in self.groups_)
+        draws = self._cull_first(timer)
+        passes = int(culls)
         prims, samples, used, acc = [], [], 0, 0
         # an opaque droplet that covers its pixels hides what is behind it: one layer is the
         # whole image (partial coverage shows the layers behind through the rest)
         layers = self.s["peel_layers"] if (self.s["composite"] == "transmit" or
                                            self.s["coverage"] == "analytic") else 1
         for k in range(layers):
-            if k > 0 and self.culler is not None and self.culler.later is not None:
-                draw = self._cull_layer(k, timer)
+            if k > 0 and cascade:
+                draws = self._cull_layer(k, draws, timer)
                 passes += 1
-            p, q = self._draw_layer(k, draw)
+            p, q = self._draw_layer(k, draws)
             prims.append(p)
             samples.append(q)
             timer.lap(f"peel_{k}")
@@ -263,37 +320,51 @@ class GLDropletBackend(Backend):
                 break
         img, coverage = self._resolve(self.accs[acc % 2])
         timer.lap("resolve")
-        cull = self.culler
         counts = {"droplets": self.scene.count, "primitives": int(sum(prims)),
-                  "culling_passes": cull.pass_counts(passes) if cull is not None else [],
+                  "culling_passes": self._pass_counts(passes) if culls else [],
                   "surface_crossing": self.crossing, **self.extra_counts(),
                   "primitives_layer0": prims[0] if prims else 0, "layers_used": used,
-                  "samples_per_layer": samples, "primitives_per_layer": prims}
+                  "samples_per_layer": samples, "primitives_per_layer": prims,
+                  "groups": {g.name: len(g.ids) for g in self.groups_}}
         return Frame(img, timer.stages, counts, self.device, coverage=coverage,
                      extra={"defines": sorted(k for k, v in self.defs.items() if v)})
 
-    def _cull_first(self, timer):
-        """The culler's first pass over every droplet: (kept buffer, indirect command), or
-        None without a culler (draw every droplet)."""
-        cull = self.culler
-        if cull is None:
-            return None
-        cull.build_hiz()
-        if cull.hiz is not None:
-            timer.lap("hiz")
-        self.layers[0].fbo.use()          # transform feedback needs a framebuffer bound
-        draw = cull.first_pass(lambda p: self.vao(p))
-        timer.lap("cull_0")
-        return draw
+    def _pass_counts(self, passes) -> list[dict]:
+        """Kept / culled per culling pass, summed over the groups."""
+        out = []
+        for per_group in zip(*(g.culler.pass_counts(passes) for g in self.groups_)):
+            row = dict(per_group[0])
+            for key in ("input", "kept", "culled"):
+                row[key] = sum(r[key] for r in per_group)
+            out.append(row)
+        return out
 
-    def _cull_layer(self, k, timer):
-        """The cascade: re-cull the previous layer's list against that layer."""
+    def _cull_first(self, timer) -> list:
+        """Each group's culler's first pass over its droplets: (kept buffer, indirect
+        command), or None for a group without a culler (draw every droplet)."""
+        draws = []
+        for g in self.groups_:
+            if g.culler is None:
+                draws.append(None)
+                continue
+            if g.culler.build_hiz():
+                timer.lap("hiz")
+            self.layers[0].fbo.use()      # transform feedback needs a framebuffer bound
+            draws.append(g.culler.first_pass(lambda p, g=g: self.vao(g, p)))
+        if any(d is not None for d in draws):
+            timer.lap("cull_0")
+        return draws
+
+    def _cull_layer(self, k, draws, timer) -> list:
+        """The cascade: re-cull each group's previous list against the previous layer."""
         prev = self.layers[(k - 1) % 2]
-        draw = self.culler.layer_pass(k, lambda p, b: self.vao(p, b), prev.depth, prev.ids)
+        out = [g.culler.layer_pass(k, lambda p, b, g=g: self.vao(g, p, b), prev.depth,
+                                   prev.ids) if g.culler is not None else d
+               for g, d in zip(self.groups_, draws)]
         timer.lap(f"cull_{k}")
-        return draw
+        return out
 
-    def _draw_layer(self, k, draw) -> tuple[int, int]:
+    def _draw_layer(self, k, draws) -> tuple[int, int]:
         """Peel layer k: the droplets behind layer k-1, nearest first. Returns (primitives,
         samples) drawn."""
         import moderngl
@@ -301,7 +372,7 @@ class GLDropletBackend(Backend):
         layer.fbo.use()
         ctx.viewport = (0, 0, *self.size)
         layer.fbo.clear(0, 0, 0, 0, depth=1.0)
-        ctx.enable(moderngl.DEPTH_TEST)
+        ctx.enable(moderngl.DEPTH_TEST | moderngl.PROGRAM_POINT_SIZE)
         ctx.depth_func = "<"
         bind({"opaque_depth": self.opaque.depth, "opaque_color": self.opaque.color})
         if self.probe is not None:
@@ -310,27 +381,30 @@ class GLDropletBackend(Backend):
             bind({"env": self.opaque.env_tex})
         if k > 0:
             bind({"prev_depth": self.layers[(k - 1) % 2].depth})
-        prog = self.progs[min(k, 1)]
-        mode = getattr(moderngl, self.draw_mode)
         q = ctx.query(samples=True, primitives=True)
         with q:
-            if draw is None:
-                n = self.scene.count
-                for first in range(0, n, self.batch):
-                    self.vao(prog).render(mode, vertices=min(self.batch, n - first),
-                                          first=first)
-            elif self.split is None:
-                buf, cmd = draw
-                self.vao(prog, buf).render_indirect(cmd, mode, count=1)
-            else:
-                buf, cmd = draw
-                cmd.bind_to_storage_buffer(0)
-                self.split_cmds.bind_to_storage_buffer(1)
-                self.split.run((self.n_cmds + 63) // 64)
-                ctx.memory_barrier()
-                self.vao(prog, buf).render_indirect(self.split_cmds, mode, count=self.n_cmds)
-        ctx.disable(moderngl.DEPTH_TEST)
+            for g, draw in zip(self.groups_, draws):
+                self._draw_group(g, g.progs[min(k, 1)], draw)
+        ctx.disable(moderngl.DEPTH_TEST | moderngl.PROGRAM_POINT_SIZE)
         return int(q.primitives), int(q.samples)
+
+    def _draw_group(self, g: DropletGroup, prog, draw):
+        import moderngl
+        mode = getattr(moderngl, g.draw_mode)
+        if draw is None:
+            n = len(g.ids)
+            for first in range(0, n, g.batch):
+                self.vao(g, prog).render(mode, vertices=min(g.batch, n - first), first=first)
+        elif g.split is None:
+            buf, cmd = draw
+            self.vao(g, prog, buf).render_indirect(cmd, mode, count=1)
+        else:
+            buf, cmd = draw
+            cmd.bind_to_storage_buffer(0)
+            g.split_cmds.bind_to_storage_buffer(1)
+            g.split.run((g.n_cmds + 63) // 64)
+            self.ctx.memory_barrier()
+            self.vao(g, prog, buf).render_indirect(g.split_cmds, mode, count=g.n_cmds)
 
     def _compose(self, k, acc):
         """Layer k under the accumulated layers (ping-pong between the two accumulators)."""

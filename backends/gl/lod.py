@@ -29,3 +29,31 @@ def levels(scene, lod_px=0.5, max_level=64):
     L = np.clip(L, 1, max_level).astype(int)
     near_step = (a0 < np.pi / 2) & (a0 > 0) & (np.abs(raw - 1e-4 - np.round(raw - 1e-4)) < 1e-3)
     return np.where(out, 0, L), near_step & ~out
+
+
+def impostor_side_px(scene, size, grow_px=0.0):
+    """Longer side in pixels of each droplet's impostor rectangle on a size[0] x size[1]
+    target (shaders/impostor_bounds.glsl in float64: tangent-plane bounds, grown by grow_px,
+    clamped to the screen); the whole screen for a droplet that reaches the eye plane."""
+    cam = scene.camera
+    c = cam.to_view(scene.droplets.centers)
+    R = scene.droplets.radii.astype(np.float64)
+    ty = math.tan(math.radians(cam.fov_y_deg) / 2)
+    scale = (1 / (ty * cam.aspect), 1 / ty)
+    side = np.zeros(len(R))
+    for axis in (0, 1):
+        x, z = c[:, axis], c[:, 2]
+        L2 = x * x + z * z
+        L = np.sqrt(L2)
+        t = np.sqrt(np.maximum(L2 - R * R, 0))
+        cs, sn = t / L, R / L
+        ends = []
+        for sgn in (1, -1):
+            rx, rz = x * cs - sgn * z * sn, sgn * x * sn + z * cs
+            with np.errstate(divide="ignore", invalid="ignore"):
+                ends.append(np.where(rz < 0, scale[axis] * rx / -rz, np.nan))
+        lo = np.minimum(*ends) - 2 * grow_px / size[axis]
+        hi = np.maximum(*ends) + 2 * grow_px / size[axis]
+        span = np.clip(hi, -1, 1) - np.clip(lo, -1, 1)
+        side = np.maximum(side, 0.5 * span * size[axis])
+    return np.where(-c[:, 2] - R <= 1e-6, float(max(size)), np.nan_to_num(side, nan=max(size)))
