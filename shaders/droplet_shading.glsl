@@ -2,7 +2,8 @@
 // the sun on the front and back points (directly or through the droplet), the Fresnel
 // weights of Table 1, Bouguer absorption, cubemap reflection / refraction.
 // Switches (compiled in only when the scene needs them): HAS_SUN, HAS_DIFFUSE,
-// HAS_ABSORPTION, HAS_ENV, COMPOSITE_OPAQUE, PATHS_FIRST, LOCAL_SCREEN, LOCAL_PROBE.
+// HAS_ABSORPTION, HAS_ENV, COMPOSITE_OPAQUE, PATHS_FIRST, LOCAL_SCREEN, LOCAL_PROBE, and
+// SUN_TABLE (the shading level of detail: the sun terms from sun_table.glsl).
 #include "optics.glsl"
 #include "entry_solver.glsl"
 
@@ -24,6 +25,7 @@ vec3 env(vec3 d) { return texture(u_env, d).rgb; }
 #endif
 #include "screen_trace.glsl"
 #include "probe.glsl"
+#include "sun_table.glsl"
 #if defined(HAS_ENV) || defined(LOCAL_SCREEN) || defined(LOCAL_PROBE)
 #define HAS_LOCAL_ENV
 // What a ray leaving the droplet at origin along d sees: the opaque scene where a screen
@@ -117,7 +119,9 @@ DropletShade shade_droplet(vec3 P, vec3 C, float R, vec3 eye) {
     vec3 B = P + chord * t;
     vec3 nb = normalize(B - C);
     vec3 a_view = absorb(chord);
-#ifdef HAS_SUN
+#ifdef SUN_TABLE
+    col += sun_table(C, R, eye);                 // the sun terms' footprint average
+#elif defined(HAS_SUN)
     vec3 L = u_sun_dir;
     vec3 back = vec3(0.0);
     InPath paths[3];

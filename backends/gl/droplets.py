@@ -24,7 +24,9 @@ from . import (OpaqueScene, Timer, bind, camera_uniforms, compute, create_contex
                device_string, egl_device_env, frustum_uniform, inv_view_proj, program,
                read_rgba, set_uniforms)
 from .culling import FORMAT, MODES, Culler, droplet_records
+from .lod import projected_radius_px
 from .probe import Probe
+from .sun_table import SunTable
 
 
 @dataclass
@@ -119,6 +121,11 @@ class GLDropletBackend(Backend):
                             "opaque scene as a cube map from the droplets' centroid, rendered "
                             "each frame, parallax-corrected) or 'probe+screen'", str,
                             choices=("cubemap", "screen", "probe", "probe+screen")),
+        "shade_lod_px": Option(0.0, "shading level of detail: droplets whose projected radius "
+                               "is below this many output pixels take the sun's light from a "
+                               "table of the full model's average over their disc (baked at "
+                               "prepare) instead of solving every refracted sun path per "
+                               "pixel; 0 = off", float, lo=0, hi=1000),
         "probe_size": Option(128, "local_env probe: pixels per cube face", int, lo=8, hi=2048),
         "device": Option(-1, "EGL device index; -1 = the driver's default", int, lo=-1, hi=64),
     }
@@ -185,7 +192,7 @@ class GLDropletBackend(Backend):
                      "SHADE_GRID": ({1: None, 4: 2, 9: 3}[settings["shade_samples"]]
                                     if settings["coverage"] == "analytic" else None),
                      **self.defines(settings)}
-        specs = self.groups(scene, settings)
+        specs = self._lod_split(self.groups(scene, settings), scene, settings)
         self.uni = {**camera_uniforms(scene), "u_frustum": frustum_uniform(scene),
                     "u_ior": m.ior, "u_rough": m.roughness,
                     "u_sun_dir": tuple(np.asarray(sun.direction) / np.linalg.norm(sun.direction)),
@@ -194,6 +201,13 @@ class GLDropletBackend(Backend):
                     "u_inv_view_proj": inv_view_proj(scene),
                     **(self.probe.uniforms() if self.probe is not None else {}),
                     **self.uniforms(scene, settings)}
+        lod = [i for sp in specs if sp.defines.get("SUN_TABLE") for i in sp.ids]
+        self.sun_table = (SunTable(ctx, self.defs, self.uni, scene.droplets.radii[lod])
+                          if lod else None)
+        if self.sun_table is not None:
+            for sp in specs:
+                if sp.defines.get("SUN_TABLE"):
+                    sp.uniforms.update(self.sun_table.uniforms)
         d = scene.droplets
         self.groups_ = []
         for spec in specs:
@@ -214,6 +228,22 @@ class GLDropletBackend(Backend):
         self.compose_vao = ctx.vertex_array(self.compose, [])
         self.resolve_vao = ctx.vertex_array(self.resolve, [])
         self._vaos = {}
+
+    def _lod_split(self, specs, scene, settings) -> list[GroupSpec]:
+        """Each group split by the shading level of detail: droplets below shade_lod_px
+        (projected radius, output pixels) in a copy of the group with the sun table."""
+        px = settings["shade_lod_px"]
+        if px <= 0 or not self.defs["HAS_SUN"]:
+            return specs
+        small = projected_radius_px(scene) < px
+        out = []
+        for sp in specs:
+            lod = small[sp.ids]
+            out += [GroupSpec(sp.name, sp.ids[~lod], sp.stages, sp.draw_mode, sp.defines,
+                              dict(sp.uniforms)),
+                    GroupSpec(sp.name + "-lod", sp.ids[lod], sp.stages, sp.draw_mode,
+                              {**sp.defines, "SUN_TABLE": True}, dict(sp.uniforms))]
+        return out
 
     def _allocate(self):
         """Two peel layers and two accumulators (ping-pong), and the output target."""
@@ -379,6 +409,8 @@ class GLDropletBackend(Backend):
             bind({"probe": self.probe.texture})
         if self.opaque.env_tex is not None:
             bind({"env": self.opaque.env_tex})
+        if self.sun_table is not None:
+            bind({"sun_table": self.sun_table.texture})
         if k > 0:
             bind({"prev_depth": self.layers[(k - 1) % 2].depth})
         q = ctx.query(samples=True, primitives=True)

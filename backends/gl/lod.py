@@ -31,6 +31,17 @@ def levels(scene, lod_px=0.5, max_level=64):
     return np.where(out, 0, L), near_step & ~out
 
 
+def projected_radius_px(scene):
+    """Each droplet's projected radius in output pixels, R / d_eff * px_scale (the level of
+    detail's estimate); infinite at or behind the eye plane."""
+    cam = scene.camera
+    c = cam.to_view(scene.droplets.centers)
+    z = -c[:, 2]
+    d_eff = np.where(z > 0, z * z / np.maximum(np.linalg.norm(c, axis=1), 1e-300), 0.0)
+    with np.errstate(divide="ignore"):
+        return np.where(d_eff > 0, scene.droplets.radii / d_eff * cam.px_scale, np.inf)
+
+
 def impostor_side_px(scene, size, grow_px=0.0):
     """Longer side in pixels of each droplet's impostor rectangle on a size[0] x size[1]
     target (shaders/impostor_bounds.glsl in float64: tangent-plane bounds, grown by grow_px,
