@@ -60,6 +60,7 @@ def test_droplets_are_split_by_projected_radius_and_the_rest_is_unchanged():
     small = int((px < thr).sum())
     assert lod.counts["groups"] == {"sprites": 3000 - small, "sprites-lod": small}
     assert 1000 < small < 2000
+    assert "SUN_TABLE" in lod.extra["defines"] and "SUN_TABLE" not in full.extra["defines"]
     # the same pixels are covered (the samples passing the depth test depend on the draw
     # order, which the split changes); a pixel whose front droplet is above the threshold
     # is shaded exactly as before

@@ -210,6 +210,10 @@ class GLDropletBackend(Backend):
                     sp.uniforms.update(self.sun_table.uniforms)
         d = scene.droplets
         self.groups_ = []
+        # run.json's defines: the shared ones and every group's own (SUN_TABLE)
+        self.defines_used = sorted({k for k, v in self.defs.items() if v} |
+                                   {k for sp in specs if len(sp.ids)
+                                    for k, v in sp.defines.items() if v})
         for spec in specs:
             if len(spec.ids) == 0:
                 continue
@@ -357,7 +361,7 @@ class GLDropletBackend(Backend):
                   "samples_per_layer": samples, "primitives_per_layer": prims,
                   "groups": {g.name: len(g.ids) for g in self.groups_}}
         return Frame(img, timer.stages, counts, self.device, coverage=coverage,
-                     extra={"defines": sorted(k for k, v in self.defs.items() if v)})
+                     extra={"defines": self.defines_used})
 
     def _pass_counts(self, passes) -> list[dict]:
         """Kept / culled per culling pass, summed over the groups."""
