@@ -1,9 +1,12 @@
 // Final colour = droplets over the opaque scene, box-filtered from k x k samples per pixel;
-// alpha = the fraction of samples any droplet covers.
+// alpha = the fraction of samples any droplet covers. The last peel layer is composed here
+// (as compose.frag would: C + tau C_layer, tau tau_layer), saving a full-screen pass; with
+// one layer (u_has_acc 0) there is no compose pass at all.
 in vec2 v_ndc;
 out vec4 o_color;
-uniform sampler2D u_acc_color, u_acc_transmit, u_opaque_color;
+uniform sampler2D u_acc_color, u_acc_transmit, u_layer_color, u_layer_transmit, u_opaque_color;
 uniform int u_ss;
+uniform int u_has_acc;
 void main() {
     ivec2 base = ivec2(gl_FragCoord.xy) * u_ss;
     vec3 sum = vec3(0.0);
@@ -11,9 +14,20 @@ void main() {
     for (int j = 0; j < u_ss; ++j)
         for (int i = 0; i < u_ss; ++i) {
             ivec2 p = base + ivec2(i, j);
-            vec4 t = texelFetch(u_acc_transmit, p, 0);
-            sum += texelFetch(u_acc_color, p, 0).rgb + t.rgb * texelFetch(u_opaque_color, p, 0).rgb;
-            cov += t.a;
+            vec3 c = vec3(0.0), tau = vec3(1.0);
+            float covered = 0.0;
+            if (u_has_acc != 0) {
+                c = texelFetch(u_acc_color, p, 0).rgb;
+                vec4 t = texelFetch(u_acc_transmit, p, 0);
+                tau = t.rgb;
+                covered = t.a;
+            }
+            vec4 lc = texelFetch(u_layer_color, p, 0);
+            vec3 lt = lc.a > 0.0 ? texelFetch(u_layer_transmit, p, 0).rgb : vec3(1.0);
+            c += tau * lc.rgb;
+            tau *= lt;
+            sum += c + tau * texelFetch(u_opaque_color, p, 0).rgb;
+            cov += covered + lc.a - covered * lc.a;
         }
     o_color = vec4(sum, cov) / float(u_ss * u_ss);
 }

@@ -27,11 +27,11 @@ def _big_droplet(sun_dir):
                                      (0.2, 0.3, -0.9)])
 def test_the_sun_table_is_the_full_models_disc_average(backend, sun_dir):
     """Full model at every pixel of a big droplet, averaged over its disc, against the
-    table every pixel of the same droplet reads with shade_lod_px above its radius. The
-    table is baked at roughness >= 0.05 (sun_table.MIN_ROUGHNESS: the default 0.01's
-    lobes cannot be integrated by its samples), which moves the average by up to 12 % at
-    these angles: the tolerance is that measured bias, not noise (a wrong angle convention,
-    radius bin or missing term is off by far more)."""
+    table every pixel of the same droplet reads with shade_lod_px above its radius.
+    Measured 2.3-4.4 % apart here: the table's linear interpolation between 64 angles and
+    the reference's own perspective (its view direction varies by +-1.7 degrees over the
+    disc, against lobes of ~0.6 degrees); a wrong angle convention, radius bin or missing
+    term is off by far more."""
     scene = _big_droplet(sun_dir)
     r = projected_radius_px(scene)[0]
     assert r > 80
@@ -45,7 +45,7 @@ def test_the_sun_table_is_the_full_models_disc_average(backend, sun_dir):
     a = full.image.sum((0, 1)) / full.coverage.sum()
     b = lod.image.sum((0, 1)) / lod.coverage.sum()
     assert np.all(a > 1e-3), a
-    np.testing.assert_allclose(b, a, rtol=0.15)
+    np.testing.assert_allclose(b, a, rtol=0.05)
     # the table gives one value per droplet: flat over the disc
     inside = lod.coverage > 0.99
     assert np.ptp(lod.image[inside], axis=0).max() <= 1e-5

@@ -331,7 +331,7 @@ class GLDropletBackend(Backend):
                       for g in self.groups_)
         draws = self._cull_first(timer)
         passes = int(culls)
-        prims, samples, used, acc = [], [], 0, 0
+        prims, samples, used, acc, last = [], [], 0, 0, 0
         # an opaque droplet that covers its pixels hides what is behind it: one layer is the
         # whole image (partial coverage shows the layers behind through the rest)
         layers = self.s["peel_layers"] if (self.s["composite"] == "transmit" or
@@ -346,13 +346,14 @@ class GLDropletBackend(Backend):
             timer.lap(f"peel_{k}")
             if q == 0 and k > 0:
                 break
-            used = k + 1
-            self._compose(k, acc)
-            acc += 1
-            timer.lap("composite")
+            if k > 0:                    # layer k-1 is not the last: compose it now
+                self._compose(k - 1, acc)
+                acc += 1
+                timer.lap("composite")
+            last, used = k, k + 1
             if q == 0:
                 break
-        img, coverage = self._resolve(self.accs[acc % 2])
+        img, coverage = self._resolve(self.accs[acc % 2] if acc else None, self.layers[last % 2])
         timer.lap("resolve")
         counts = {"droplets": self.scene.count, "primitives": int(sum(prims)),
                   "culling_passes": self._pass_counts(passes) if culls else [],
@@ -452,15 +453,18 @@ class GLDropletBackend(Backend):
         self.compose["u_first"].value = int(k == 0)
         self.compose_vao.render(moderngl.TRIANGLES, vertices=3)
 
-    def _resolve(self, final: Accum):
-        """Droplets over the opaque scene, box-filtered to the output size: (image,
-        coverage)."""
+    def _resolve(self, acc: Accum | None, layer: Layer):
+        """The last layer under the accumulated ones (None: it is the only one), over the
+        opaque scene, box-filtered to the output size: (image, coverage)."""
         import moderngl
         self.out_fbo.use()
         self.ctx.viewport = (0, 0, *self.out_size)
-        bind({"acc_color": final.color, "acc_transmit": final.transmit,
+        bind({"layer_color": layer.color, "layer_transmit": layer.transmit,
               "opaque_color": self.opaque.color})
+        if acc is not None:
+            bind({"acc_color": acc.color, "acc_transmit": acc.transmit})
         self.resolve["u_ss"].value = self.s["supersample"]
+        self.resolve["u_has_acc"].value = int(acc is not None)
         self.resolve_vao.render(moderngl.TRIANGLES, vertices=3)
         return read_rgba(self.out_fbo, self.out_size)
 

@@ -10,31 +10,23 @@ import numpy as np
 from . import compute
 
 ANGLES = 64           # texels over 0..180 degrees between view and sun direction
-SAMPLES = 8192        # disc (and texel-width) samples per texel
 MAX_BINS = 4          # radius bins (log-spaced) when the droplets absorb
-# The bake's roughness floor. A uniform sample set cannot integrate the GGX lobes of the
-# default roughness 0.01 over the disc (a glint covers ~1e-4 of it): at 8,192 and at 32,768
-# samples per texel the average missed the full model's by 9-52 %, not converging; at a
-# floor of 0.05 the table converges and is within 12 % of the full model's disc average
-# (tests/test_shading_lod.py). The lobes' integral barely depends on roughness; their shape
-# in angle does, and that is the level of detail's bias.
-MIN_ROUGHNESS = 0.05
 
 
 class SunTable:
     def __init__(self, ctx, defines: dict, uniforms: dict, radii, angles=ANGLES,
-                 samples=SAMPLES, bins=MAX_BINS):
+                 bins=MAX_BINS, sizes: dict | None = None):
+        """sizes: the bake's COARSE / REFINE / FINE (shaders/sun_table.comp), to measure it."""
         r = np.asarray(radii, np.float64)
         lo, hi = math.log(r.min()), math.log(r.max())
         # without absorption the average does not depend on the radius
         self.bins = bins if defines.get("HAS_ABSORPTION") and hi - lo > 1e-6 else 1
         sun_only = {k: v for k, v in defines.items()
                     if k in ("HAS_SUN", "HAS_DIFFUSE", "HAS_ABSORPTION", "PATHS_FIRST")}
-        prog = compute(ctx, "sun_table.comp", sun_only)
+        prog = compute(ctx, "sun_table.comp", {**sun_only, **(sizes or {})})
         keep = {k: v for k, v in uniforms.items()
                 if k in ("u_ior", "u_rough", "u_sun_dir", "u_sun_E", "u_diffuse", "u_chi")}
-        keep["u_rough"] = max(keep["u_rough"], MIN_ROUGHNESS)
-        for k, v in {**keep, "u_angles": angles, "u_samples": samples, "u_bins": self.bins,
+        for k, v in {**keep, "u_angles": angles, "u_bins": self.bins,
                      "u_r_range": (lo, hi)}.items():
             if prog.get(k, None) is not None:     # optimised out when the scene lacks it
                 prog[k].value = v
