@@ -171,7 +171,13 @@ def compare_entry(ev: Evaluator, n: float, psi32, special: float | None = None) 
     err = np.abs(gl["t"] - t_ref) / np.maximum(t_ref, 1e-6)
     err = np.where(np.isnan(t_ref) & np.isnan(gl["t"]), 0.0, err)
     worst = float(np.nanmax(err[same])) if same.any() and np.isfinite(err[same]).any() else 0.0
-    sides_ok = np.all((side == gl["side"]) | np.isnan(side), axis=1)
+    # roots of opposite sides closer than float32 can tell apart (n = 1.8, psi = 2.8e-8:
+    # 0.902053612 and 0.902053854) have no defined order: their sides are not compared
+    close = np.zeros(side.shape, bool)
+    gap = np.abs(np.diff(a, axis=1)) <= 4e-7 * np.abs(a[:, 1:])
+    close[:, 1:] |= gap
+    close[:, :-1] |= gap
+    sides_ok = np.all((side == gl["side"]) | np.isnan(side) | close, axis=1)
     band = 0.0
     if (~same).any():
         band = float(np.max(np.abs(psi32[~same] - special) / special)) if special else \

@@ -28,15 +28,57 @@ struct EntryPaths {
 float entry_h(float a, float n, float y) { return n * sin(0.5 * (a + y)) - sin(a); }
 float entry_dh(float a, float n, float y) { return 0.5 * n * cos(0.5 * (a + y)) - cos(a); }
 
-// Root of h on [lo, hi] where h changes sign (or vanishes at an end).
-float entry_root(float lo, float hi, float flo, float fhi, float y, float n, inout int iters) {
+// The start: g^-1 on the piece, a cubic Hermite in w through its end points with g's own
+// slopes there. At the caustic end g is quadratic, so alpha is smooth in
+// w = sqrt((g_c - y) / (g_c - g_o)), not in y; with no caustic (n >= 2) w is linear in y.
+// (g itself, with asin, only in the seed: the root is the residual's, without it.)
+float entry_g(float a, float n) { return 2.0 * asin(sin(a) / n) - a; }
+float entry_dg(float a, float n) { float s = sin(a); return 2.0 * cos(a) / sqrt(n * n - s * s) - 1.0; }
+float entry_d2g(float a, float n) {
+    float s = sin(a), q = n * n - s * s;
+    return 2.0 * s * (1.0 - n * n) / (q * sqrt(q));
+}
+float hermite(float t, float p0, float p1, float m0, float m1) {
+    float t2 = t * t, t3 = t2 * t;
+    return (2.0 * t3 - 3.0 * t2 + 1.0) * p0 + (t3 - 2.0 * t2 + t) * m0 +
+           (3.0 * t2 - 2.0 * t3) * p1 + (t3 - t2) * m1;
+}
+// Piece from a0 (the caustic when caustic is true) to a1, target y.
+float entry_seed(float a0, float a1, bool caustic, float y, float n) {
+    float g0 = entry_g(a0, n), g1 = entry_g(a1, n);
+    if (g0 == g1) return 0.5 * (a0 + a1);
+    if (caustic) {
+        float w = sqrt(clamp((g0 - y) / (g0 - g1), 0.0, 1.0));
+        float m0 = sign(a1 - a0) * sqrt(2.0 * abs(g0 - g1) / max(abs(entry_d2g(a0, n)), 1e-12));
+        float m1 = -2.0 * (g0 - g1) / entry_dg(a1, n);
+        return hermite(w, a0, a1, m0, m1);
+    }
+    float u = clamp((y - g0) / (g1 - g0), 0.0, 1.0);
+    float span = 4.0 * abs(a1 - a0);                 // g' -> 0 at n = 2: bound the slope
+    float d0 = entry_dg(a0, n), d1 = entry_dg(a1, n);
+    float m0 = abs(d0) > (g1 - g0) / span ? (g1 - g0) / d0 : sign(a1 - a0) * span;
+    float m1 = abs(d1) > abs(g1 - g0) / span ? (g1 - g0) / d1 : sign(a1 - a0) * span;
+    return hermite(u, a0, a1, m0, m1);
+}
+
+// Root of h on [lo, hi] where h changes sign (or vanishes at an end), from a start inside.
+float entry_root(float lo, float hi, float flo, float fhi, float y, float n, float start,
+                 inout int iters) {
     if (flo == 0.0) return lo;
     if (fhi == 0.0) return hi;
+#ifdef ENTRY_START_SECANT
     float a = lo + (hi - lo) * clamp(flo / (flo - fhi), 0.0, 1.0);   // regula falsi start
+#else
+    float a = start > lo && start < hi ? start
+                                       : lo + (hi - lo) * clamp(flo / (flo - fhi), 0.0, 1.0);
+#endif
     int it = 0;
     for (; it < ENTRY_MAX_ITER; ++it) {
         float f = entry_h(a, n, y);
-        if (f == 0.0) break;
+        // at the residual's rounding level (two terms of size ~sin a) no step can improve a:
+        // a simple root is then as exact as float32 allows, a double one (the caustic) as
+        // exact as it can be (~sqrt(eps)); bisecting on would only spend iterations
+        if (abs(f) <= 6.0e-8 * sin(a)) break;
         if ((f < 0.0) == (flo < 0.0)) { lo = a; flo = f; } else { hi = a; fhi = f; }
         float d = entry_dh(a, n, y);
         float na = a - f / d;
@@ -73,10 +115,15 @@ EntryPaths entry_paths(float n, float psi) {
         // |g| < pi/2 always; and only for |y| < pi/2 does h keep the sign of y - g
         if (abs(y) >= HALF_PI) continue;
         float h0 = entry_h(0.0, n, y), hc = entry_h(a_c, n, y), h1 = entry_h(HALF_PI, n, y);
+        bool caustic = a_c < HALF_PI;
         if (h0 * hc <= 0.0)
-            entry_push(p, entry_root(0.0, a_c, h0, hc, y, n, p.iterations), s);
-        if (a_c < HALF_PI && hc * h1 <= 0.0 && hc != 0.0)
-            entry_push(p, entry_root(a_c, HALF_PI, hc, h1, y, n, p.iterations), s);
+            entry_push(p, entry_root(0.0, a_c, h0, hc, y, n,
+                                     caustic ? entry_seed(a_c, 0.0, true, y, n)
+                                             : entry_seed(0.0, a_c, false, y, n),
+                                     p.iterations), s);
+        if (caustic && hc * h1 <= 0.0 && hc != 0.0)
+            entry_push(p, entry_root(a_c, HALF_PI, hc, h1, y, n,
+                                     entry_seed(a_c, HALF_PI, true, y, n), p.iterations), s);
     }
     // sort by alpha (at most 3 entries)
     for (int i = 0; i < 2; ++i)
