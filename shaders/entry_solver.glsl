@@ -9,6 +9,8 @@
 // and g = -psi (s = -1). g has one interior extremum, at cos^2(alpha) = (n^2 - 1)/3, for
 // n < 2 (the caustic); each monotone piece is bracketed and solved by Newton with a
 // bisection fallback. 0..3 roots, sorted by alpha.
+// ENTRY_START_SECANT: the first solver (regula falsi start, stop at an ulp-sized step), to
+// measure against.
 #ifndef ENTRY_MAX_ITER
 #define ENTRY_MAX_ITER 40
 #endif
@@ -31,33 +33,26 @@ float entry_dh(float a, float n, float y) { return 0.5 * n * cos(0.5 * (a + y)) 
 // The start: g^-1 on the piece, a cubic Hermite in w through its end points with g's own
 // slopes there. At the caustic end g is quadratic, so alpha is smooth in
 // w = sqrt((g_c - y) / (g_c - g_o)), not in y; with no caustic (n >= 2) w is linear in y.
-// (g itself, with asin, only in the seed: the root is the residual's, without it.)
-float entry_g(float a, float n) { return 2.0 * asin(sin(a) / n) - a; }
-float entry_dg(float a, float n) { float s = sin(a); return 2.0 * cos(a) / sqrt(n * n - s * s) - 1.0; }
-float entry_d2g(float a, float n) {
-    float s = sin(a), q = n * n - s * s;
-    return 2.0 * s * (1.0 - n * n) / (q * sqrt(q));
-}
+// The end values and slopes depend on n only (entry_paths computes them once); g itself,
+// with asin, is used only there: the root is the residual's, without it.
 float hermite(float t, float p0, float p1, float m0, float m1) {
     float t2 = t * t, t3 = t2 * t;
     return (2.0 * t3 - 3.0 * t2 + 1.0) * p0 + (t3 - 2.0 * t2 + t) * m0 +
            (3.0 * t2 - 2.0 * t3) * p1 + (t3 - t2) * m1;
 }
-// Piece from a0 (the caustic when caustic is true) to a1, target y.
-float entry_seed(float a0, float a1, bool caustic, float y, float n) {
-    float g0 = entry_g(a0, n), g1 = entry_g(a1, n);
-    if (g0 == g1) return 0.5 * (a0 + a1);
-    if (caustic) {
-        float w = sqrt(clamp((g0 - y) / (g0 - g1), 0.0, 1.0));
-        float m0 = sign(a1 - a0) * sqrt(2.0 * abs(g0 - g1) / max(abs(entry_d2g(a0, n)), 1e-12));
-        float m1 = -2.0 * (g0 - g1) / entry_dg(a1, n);
-        return hermite(w, a0, a1, m0, m1);
-    }
+// piece from the caustic (a0, g0, g'' there d2) to a1 (g1, g' there d1)
+float seed_caustic(float y, float a0, float g0, float d2, float a1, float g1, float d1) {
+    float w = sqrt(clamp((g0 - y) / (g0 - g1), 0.0, 1.0));
+    float m0 = sign(a1 - a0) * sqrt(2.0 * abs(g0 - g1) / max(abs(d2), 1e-12));
+    return hermite(w, a0, a1, m0, -2.0 * (g0 - g1) / d1);
+}
+// monotone piece from a0 (g0, slope d0) to a1 (g1, slope d1); g' -> 0 at n = 2 (the back
+// pole), so the slopes of alpha are bounded
+float seed_monotone(float y, float a0, float g0, float d0, float a1, float g1, float d1) {
     float u = clamp((y - g0) / (g1 - g0), 0.0, 1.0);
-    float span = 4.0 * abs(a1 - a0);                 // g' -> 0 at n = 2: bound the slope
-    float d0 = entry_dg(a0, n), d1 = entry_dg(a1, n);
-    float m0 = abs(d0) > (g1 - g0) / span ? (g1 - g0) / d0 : sign(a1 - a0) * span;
-    float m1 = abs(d1) > abs(g1 - g0) / span ? (g1 - g0) / d1 : sign(a1 - a0) * span;
+    float span = 4.0 * abs(a1 - a0), dg = g1 - g0;
+    float m0 = abs(d0) * span > abs(dg) ? dg / d0 : sign(a1 - a0) * span;
+    float m1 = abs(d1) * span > abs(dg) ? dg / d1 : sign(a1 - a0) * span;
     return hermite(u, a0, a1, m0, m1);
 }
 
@@ -75,10 +70,14 @@ float entry_root(float lo, float hi, float flo, float fhi, float y, float n, flo
     int it = 0;
     for (; it < ENTRY_MAX_ITER; ++it) {
         float f = entry_h(a, n, y);
-        // at the residual's rounding level (two terms of size ~sin a) no step can improve a:
-        // a simple root is then as exact as float32 allows, a double one (the caustic) as
-        // exact as it can be (~sqrt(eps)); bisecting on would only spend iterations
+#ifdef ENTRY_START_SECANT
+        if (f == 0.0) break;
+#else
+        // at the residual's rounding level (two terms of size ~sin a) no step can improve a
+        // simple root. (Stopping also when a Newton step does not lower |h| cut the
+        // caustic's p99 from 15 to 4 iterations but its accuracy 45-fold, and broke n = 2.)
         if (abs(f) <= 6.0e-8 * sin(a)) break;
+#endif
         if ((f < 0.0) == (flo < 0.0)) { lo = a; flo = f; } else { hi = a; fhi = f; }
         float d = entry_dh(a, n, y);
         float na = a - f / d;
@@ -107,6 +106,11 @@ EntryPaths entry_paths(float n, float psi) {
     const float HALF_PI = 1.57079632679;
     // the extremum of g: tan^2(alpha_c) = (4 - n^2) / (n^2 - 1), by atan (accurate) not acos
     float a_c = n < 2.0 ? atan(sqrt(4.0 - n * n), sqrt(n * n - 1.0)) : HALF_PI;
+    bool caustic = a_c < HALF_PI;
+    // the seeds' end points: g(0) = 0, g'(0) = 2/n - 1, g'(pi/2) = -1, g'' at the caustic
+    float s_c = sin(a_c), q_c = n * n - s_c * s_c;
+    float g_c = 2.0 * asin(s_c / n) - a_c, g_e = 2.0 * asin(1.0 / n) - HALF_PI;
+    float d_0 = 2.0 / n - 1.0, d2_c = 2.0 * s_c * (1.0 - n * n) / (q_c * sqrt(q_c));
     // pieces [0, a_c] and [a_c, pi/2]; targets +psi (s=+1) then -psi (s=-1; skip at psi = 0)
     for (int k = 0; k < 2; ++k) {
         float y = k == 0 ? psi : -psi;
@@ -115,15 +119,15 @@ EntryPaths entry_paths(float n, float psi) {
         // |g| < pi/2 always; and only for |y| < pi/2 does h keep the sign of y - g
         if (abs(y) >= HALF_PI) continue;
         float h0 = entry_h(0.0, n, y), hc = entry_h(a_c, n, y), h1 = entry_h(HALF_PI, n, y);
-        bool caustic = a_c < HALF_PI;
         if (h0 * hc <= 0.0)
             entry_push(p, entry_root(0.0, a_c, h0, hc, y, n,
-                                     caustic ? entry_seed(a_c, 0.0, true, y, n)
-                                             : entry_seed(0.0, a_c, false, y, n),
+                                     caustic ? seed_caustic(y, a_c, g_c, d2_c, 0.0, 0.0, d_0)
+                                             : seed_monotone(y, 0.0, 0.0, d_0, a_c, g_e, -1.0),
                                      p.iterations), s);
         if (caustic && hc * h1 <= 0.0 && hc != 0.0)
             entry_push(p, entry_root(a_c, HALF_PI, hc, h1, y, n,
-                                     entry_seed(a_c, HALF_PI, true, y, n), p.iterations), s);
+                                     seed_caustic(y, a_c, g_c, d2_c, HALF_PI, g_e, -1.0),
+                                     p.iterations), s);
     }
     // sort by alpha (at most 3 entries)
     for (int i = 0; i < 2; ++i)
