@@ -7,11 +7,13 @@
 //             its footprint where its sphere is hit, the previous layer is not this droplet,
 //             and the sphere's far side lies behind the previous layer (there a fragment of
 //             it, always inside the sphere, could still be deeper than that layer).
+//             With ADAPTIVE_PEEL, pixels that take no more layers do not count.
 //  SMALL_PX:  its radius in pixels, by the level-of-detail estimate, is >= u_small_px.
 // Every kept droplet bumps the draw count of an indirect command, so the next draw needs no
 // CPU round trip.
 #include "camera.glsl"
 #include "cull.glsl"
+#include "peel_done.glsl"
 #ifndef MAX_FOOTPRINT
 #define MAX_FOOTPRINT 8
 #endif
@@ -49,6 +51,9 @@ bool may_remain(vec3 c, float R, uint id, ivec4 r) {
         for (int x = r.x; x <= r.z; ++x) {
             ivec2 p = ivec2(x, y);
             if (texelFetch(u_prev_id, p, 0).r == id + 1u) continue;   // peeled right there
+#ifdef ADAPTIVE_PEEL
+            if (peel_done(p)) continue;                    // the pixel takes no more layers
+#endif
             vec2 ndc = (vec2(p) + 0.5) / vec2(u_size) * 2.0 - 1.0;
             vec4 q = u_inv_proj * vec4(ndc, -1.0, 1.0);
             vec3 dir = normalize(q.xyz / q.w);                       // view ray of the pixel

@@ -11,6 +11,7 @@ layout(location = 0) out vec4 o_color;
 layout(location = 1) out vec4 o_transmit;
 layout(location = 2) out uint o_id;         // droplet index + 1 (0: none), for the cascade
 #include "opaque.glsl"
+#include "peel_done.glsl"
 #ifdef PEEL
 uniform sampler2D u_prev_depth;
 #endif
@@ -21,6 +22,9 @@ out float gl_FragDepth;
 
 void main() {
     ivec2 px = ivec2(gl_FragCoord.xy);
+#if defined(PEEL) && defined(ADAPTIVE_PEEL)
+    if (peel_done(px)) discard;
+#endif
     Coverage cv = pixel_coverage(gl_FragCoord.xy, f_droplet.xyz, f_droplet.w, u_eye);
     if (cv.area <= 0.0) discard;
     vec3 P = coverage_point(cv.mid, gl_FragCoord.xy, f_droplet.xyz, f_droplet.w, u_eye);
@@ -41,6 +45,9 @@ void main() {
 #else
 void main() {
     ivec2 px = ivec2(gl_FragCoord.xy);
+#if defined(PEEL) && defined(ADAPTIVE_PEEL)
+    if (peel_done(px)) discard;
+#endif
     if (gl_FragCoord.z >= texelFetch(u_opaque_depth, px, 0).r) discard;
 #ifdef PEEL
     if (gl_FragCoord.z <= texelFetch(u_prev_depth, px, 0).r) discard;

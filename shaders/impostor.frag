@@ -11,11 +11,15 @@ layout(location = 0) out vec4 o_color;
 layout(location = 1) out vec4 o_transmit;
 layout(location = 2) out uint o_id;
 #include "opaque.glsl"
+#include "peel_done.glsl"
 #ifdef PEEL
 uniform sampler2D u_prev_depth;
 #endif
 
 void main() {
+#if defined(PEEL) && defined(ADAPTIVE_PEEL)
+    if (peel_done(ivec2(gl_FragCoord.xy))) discard;
+#endif
     float R = f_droplet.w;
 #ifdef COVERAGE_ANALYTIC
     Coverage cv = pixel_coverage(gl_FragCoord.xy, f_droplet.xyz, R, u_eye);

@@ -110,3 +110,31 @@ def test_small_px_culls_by_projected_size():
     assert 0 < p["culled"] < 500
     fr2 = render(scene, culling="none", small_px=100)
     assert fr2.counts["culling_passes"][0]["kept"] == 0 and fr2.counts["primitives"] == 0
+
+
+@pytest.mark.parametrize("backend", ["gl-tess", "gl-impostor"])
+def test_adaptive_peeling_drops_only_what_cannot_show(backend):
+    """peel_epsilon: with the sun off, everything behind a pixel adds at most its
+    transmittance x the brightest background radiance (Fresnel and absorption conserve
+    energy), so the image may move by at most epsilon; with strongly absorbing droplets the
+    later layers and the cascade's lists shrink; a tiny epsilon changes nothing."""
+    from dataclasses import replace
+
+    from backends.gl_impostor import GLImpostorBackend
+    from scenes import Sun
+    cls = {"gl-tess": GLTessBackend, "gl-impostor": GLImpostorBackend}[backend]
+    base = generate("tire-spray", 3000, 5, resolution=(320, 180), params={"radius_mm": 10})
+    scene = replace(base, sun=Sun(irradiance=(0.0, 0.0, 0.0)),
+                    material=replace(base.material, absorption=(300.0, 200.0, 150.0)))
+    kw = dict(composite="transmit", peel_layers=4, culling="cascade")
+    full = render(scene, backend=cls, **kw)
+    assert full.counts["layers_used"] >= 3
+    tiny = render(scene, backend=cls, peel_epsilon=1e-7, **kw)
+    assert np.abs(tiny.image - full.image).max() <= 1e-6
+    eps = 0.02
+    ada = render(scene, backend=cls, peel_epsilon=eps, **kw)
+    assert np.abs(ada.image - full.image).max() <= eps * 1.001
+    assert sum(ada.counts["samples_per_layer"][1:]) < 0.7 * sum(full.counts["samples_per_layer"][1:])
+    kept = lambda f: sum(p["kept"] for p in f.counts["culling_passes"][1:])   # noqa: E731
+    assert kept(ada) < kept(full)
+    assert "ADAPTIVE_PEEL" in ada.extra["defines"] and "ADAPTIVE_PEEL" not in full.extra["defines"]

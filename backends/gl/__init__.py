@@ -144,9 +144,11 @@ class OpaqueScene:
         env = scene.environment
         self.has_env = env.type != "none" and env.intensity > 0
         self.env_tex = None
+        self.brightest = 0.0      # the brightest radiance anything behind a droplet can show
         if self.has_env:
             n = envmod.CUBE_SIZE
             cube = envmod.bake_cubemap(env, n)
+            self.brightest = float(cube.max())
             self.env_tex = ctx.texture_cube((n, n), 3, dtype="f4",
                                             data=np.ascontiguousarray(cube).tobytes())
             self.env_tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
@@ -163,6 +165,7 @@ class OpaqueScene:
             vao = ctx.vertex_array(self.occ_prog, [(vbo, "3f 2f", "in_pos", "in_uv")],
                                    index_buffer=ibo, index_element_size=4)
             img = occ.texture.bake(256)
+            self.brightest = max(self.brightest, float(img.max()))
             tex = ctx.texture((256, 256), 3, dtype="f4", data=img.tobytes())
             tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
             tex.repeat_x = tex.repeat_y = False

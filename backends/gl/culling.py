@@ -43,7 +43,11 @@ class Culler:
         self.first = program(ctx, first_defs, varyings=varyings, **stages)
         self.later = None
         if mode == "cascade":
-            self.later = program(ctx, {"CASCADE": True}, varyings=varyings, **stages)
+            self.later = program(ctx, {"CASCADE": True,
+                                       "ADAPTIVE_PEEL": "u_peel_tau" in uniforms},
+                                 varyings=varyings, **stages)
+        if self.later is None:
+            uni.pop("u_peel_tau", None)         # adaptive peeling changes only the cascade
         set_uniforms([p for p in (self.first, self.later) if p is not None], uni)
         cap = max(n, 1) * STRIDE
         self.kept = [ctx.buffer(reserve=cap), ctx.buffer(reserve=cap)]

@@ -92,6 +92,11 @@ class GLDropletBackend(Backend):
                             "cubemap, the paper) or 'transmit' (Fresnel transmission x "
                             "absorption of the layers behind)", str,
                             choices=("opaque", "transmit")),
+        "peel_epsilon": Option(0.0, "adaptive peeling: a pixel takes no more layers once its "
+                               "transmittance through the layers in front, times the scene's "
+                               "brightest background radiance, is below this (0 = peel every "
+                               "layer); the cascade then culls droplets only such pixels "
+                               "would show", float, lo=0, hi=1e6),
         "refracted_paths": Option("all", "light the point with every real refracted sun path "
                                   "or only the first (the paper)", str,
                                   choices=("all", "first")),
@@ -189,6 +194,7 @@ class GLDropletBackend(Backend):
                      "COVERAGE_ANALYTIC": settings["coverage"] == "analytic",
                      "LOCAL_SCREEN": "screen" in settings["local_env"],
                      "LOCAL_PROBE": "probe" in settings["local_env"],
+                     "ADAPTIVE_PEEL": settings["peel_epsilon"] > 0,
                      "SHADE_GRID": ({1: None, 4: 2, 9: 3}[settings["shade_samples"]]
                                     if settings["coverage"] == "analytic" else None),
                      **self.defines(settings)}
@@ -200,6 +206,7 @@ class GLDropletBackend(Backend):
                     "u_chi": m.absorption, "u_size": self.size,
                     "u_inv_view_proj": inv_view_proj(scene),
                     **(self.probe.uniforms() if self.probe is not None else {}),
+                    **self._peel_uniforms(settings),
                     **self.uniforms(scene, settings)}
         lod = [i for sp in specs if sp.defines.get("SUN_TABLE") for i in sp.ids]
         self.sun_table = (SunTable(ctx, self.defs, self.uni, scene.droplets.radii[lod])
@@ -232,6 +239,15 @@ class GLDropletBackend(Backend):
         self.compose_vao = ctx.vertex_array(self.compose, [])
         self.resolve_vao = ctx.vertex_array(self.resolve, [])
         self._vaos = {}
+
+    def _peel_uniforms(self, settings) -> dict:
+        """Adaptive peeling's transmittance threshold: epsilon over the brightest radiance
+        behind (environment, occluder textures; a sun glint seen through a droplet can be
+        brighter, and is not bounded by it)."""
+        eps = settings["peel_epsilon"]
+        if eps <= 0:
+            return {}
+        return {"u_peel_tau": eps / max(self.opaque.brightest, 1e-30)}
 
     def _lod_split(self, specs, scene, settings) -> list[GroupSpec]:
         """Each group split by the shading level of detail: droplets below shade_lod_px
@@ -286,7 +302,8 @@ class GLDropletBackend(Backend):
                 g.culler = Culler(ctx, settings["culling"], settings["small_px"] * ss, n,
                                   self.size,
                                   {**camera_uniforms(scene), "u_frustum": self.uni["u_frustum"],
-                                   "u_px_scale": scene.camera.px_scale * ss},
+                                   "u_px_scale": scene.camera.px_scale * ss,
+                                   **self._peel_uniforms(settings)},
                                   self.opaque.depth, hiz)
                 hiz = hiz or g.culler.hiz_source()
             g.batch = min(batch, n)
@@ -338,9 +355,9 @@ class GLDropletBackend(Backend):
                                            self.s["coverage"] == "analytic") else 1
         for k in range(layers):
             if k > 0 and cascade:
-                draws = self._cull_layer(k, draws, timer)
+                draws = self._cull_layer(k, draws, acc, timer)
                 passes += 1
-            p, q = self._draw_layer(k, draws)
+            p, q = self._draw_layer(k, draws, acc)
             prims.append(p)
             samples.append(q)
             timer.lap(f"peel_{k}")
@@ -390,16 +407,31 @@ class GLDropletBackend(Backend):
             timer.lap("cull_0")
         return draws
 
-    def _cull_layer(self, k, draws, timer) -> list:
+    def _bind_peeled(self, k, acc):
+        """What adaptive peeling reads before layer k: the accumulated layers (acc of them)
+        and layer k-1."""
+        if not self.defs["ADAPTIVE_PEEL"] or k == 0:
+            return
+        prev = self.layers[(k - 1) % 2]
+        bind({"layer_color": prev.color, "layer_transmit": prev.transmit,
+              "acc_transmit": self.accs[acc % 2].transmit})
+        progs = [g.progs[1] for g in self.groups_] + \
+            [g.culler.later for g in self.groups_ if g.culler is not None and g.culler.later]
+        for prog in progs:
+            if "u_has_acc" in prog:
+                prog["u_has_acc"].value = int(acc > 0)
+
+    def _cull_layer(self, k, draws, acc, timer) -> list:
         """The cascade: re-cull each group's previous list against the previous layer."""
         prev = self.layers[(k - 1) % 2]
+        self._bind_peeled(k, acc)
         out = [g.culler.layer_pass(k, lambda p, b, g=g: self.vao(g, p, b), prev.depth,
                                    prev.ids) if g.culler is not None else d
                for g, d in zip(self.groups_, draws)]
         timer.lap(f"cull_{k}")
         return out
 
-    def _draw_layer(self, k, draws) -> tuple[int, int]:
+    def _draw_layer(self, k, draws, acc) -> tuple[int, int]:
         """Peel layer k: the droplets behind layer k-1, nearest first. Returns (primitives,
         samples) drawn."""
         import moderngl
@@ -418,6 +450,7 @@ class GLDropletBackend(Backend):
             bind({"sun_table": self.sun_table.texture})
         if k > 0:
             bind({"prev_depth": self.layers[(k - 1) % 2].depth})
+        self._bind_peeled(k, acc)
         q = ctx.query(samples=True, primitives=True)
         with q:
             for g, draw in zip(self.groups_, draws):
