@@ -1,14 +1,18 @@
 // Final colour = droplets over the opaque scene, box-filtered from k x k samples per pixel;
 // alpha = the fraction of samples any droplet covers. The last peel layer is composed here
 // (as compose.frag would: C + tau C_layer, tau tau_layer), saving a full-screen pass; with
-// one layer (u_has_acc 0) there is no compose pass at all.
+// one layer (u_has_acc 0) there is no compose pass at all. Rows are written top row first
+// (output row y holds image row H - 1 - y), so the read-back needs no flip on the CPU.
 in vec2 v_ndc;
-out vec4 o_color;
+layout(location = 0) out vec4 o_color;
+layout(location = 1) out float o_coverage;       // alpha again, for a read-back of its own
 uniform sampler2D u_acc_color, u_acc_transmit, u_layer_color, u_layer_transmit, u_opaque_color;
 uniform int u_ss;
 uniform int u_has_acc;
+uniform int u_out_rows;
 void main() {
-    ivec2 base = ivec2(gl_FragCoord.xy) * u_ss;
+    ivec2 out_px = ivec2(gl_FragCoord.xy);
+    ivec2 base = ivec2(out_px.x, u_out_rows - 1 - out_px.y) * u_ss;
     vec3 sum = vec3(0.0);
     float cov = 0.0;
     for (int j = 0; j < u_ss; ++j)
@@ -30,4 +34,5 @@ void main() {
             cov += covered + lc.a - covered * lc.a;
         }
     o_color = vec4(sum, cov) / float(u_ss * u_ss);
+    o_coverage = o_color.a;
 }

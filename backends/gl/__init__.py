@@ -192,23 +192,33 @@ class OpaqueScene:
         if camera is not None:
             set_uniforms([self.sky, self.occ_prog], {
                 **camera_uniforms(camera), "u_inv_view_proj": inv_view_proj(camera)})
-        ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE | moderngl.BLEND)
-        if self.env_tex is not None:
-            bind({"env": self.env_tex})
-        self.sky_vao.render(moderngl.TRIANGLES, vertices=3)
+        ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
         ctx.enable(moderngl.DEPTH_TEST)
         ctx.depth_func = "<"
         for vao, tex, _, _ in self.meshes:
             bind({"tex": tex})
             vao.render(moderngl.TRIANGLES)
+        # the sky last, at the far plane, only where no occluder is (early depth test: the
+        # ground and the car cover half the tire-spray frame)
+        if self.env_tex is not None:
+            bind({"env": self.env_tex})
+        ctx.depth_func = "<="           # (it writes depth 1 where depth is 1)
+        self.sky_vao.render(moderngl.TRIANGLES, vertices=3)
+        ctx.depth_func = "<"
         ctx.disable(moderngl.DEPTH_TEST)
 
 
 def read_rgba(fbo, size) -> tuple[np.ndarray, np.ndarray]:
-    """RGBA32F framebuffer -> (H, W, 3) colour and (H, W) alpha, float32, row 0 at the top."""
+    """Framebuffer written top row first, colour (attachment 0, RGB read) and coverage
+    (attachment 1, one channel) -> (H, W, 3) and (H, W) float32. Read straight into the
+    arrays, each packed by the driver: at 1280 x 720 a few ms, against 16 ms for numpy to
+    split and flip one RGBA read."""
     w, h = size
-    a = np.frombuffer(fbo.read(components=4, dtype="f4"), np.float32).reshape(h, w, 4)[::-1]
-    return np.ascontiguousarray(a[..., :3]), np.ascontiguousarray(a[..., 3])
+    rgb = np.empty((h, w, 3), np.float32)
+    cov = np.empty((h, w), np.float32)
+    fbo.read_into(rgb, components=3, attachment=0, dtype="f4")
+    fbo.read_into(cov, components=1, attachment=1, dtype="f4")
+    return rgb, cov
 
 
 def egl_device_env():

@@ -282,7 +282,8 @@ class GLDropletBackend(Backend):
         self.layers = [layer(), layer()]
         self.accs = [accum(), accum()]
         self.out_tex = ctx.texture(self.out_size, 4, dtype="f4")
-        self.out_fbo = ctx.framebuffer([self.out_tex])
+        self.out_cov = ctx.texture(self.out_size, 1, dtype="f4")
+        self.out_fbo = ctx.framebuffer([self.out_tex, self.out_cov])
 
     def _prepare_culling(self, scene, settings):
         """Each group's culler (if any) and draw batch, and the compute shader that splits a
@@ -498,6 +499,7 @@ class GLDropletBackend(Backend):
             bind({"acc_color": acc.color, "acc_transmit": acc.transmit})
         self.resolve["u_ss"].value = self.s["supersample"]
         self.resolve["u_has_acc"].value = int(acc is not None)
+        self.resolve["u_out_rows"].value = self.out_size[1]
         self.resolve_vao.render(moderngl.TRIANGLES, vertices=3)
         return read_rgba(self.out_fbo, self.out_size)
 
