@@ -6,17 +6,18 @@ in vec2 v_ndc;
 layout(location = 0) out vec4 o_color;
 layout(location = 1) out vec4 o_transmit;
 uniform sampler2D u_acc_color, u_acc_transmit, u_layer_color, u_layer_transmit;
-uniform int u_first;
+// FIRST (the first layer composed: nothing accumulated yet) is compiled in, not a uniform
+// branch: llvmpipe pays for an untaken branch.
 void main() {
     ivec2 px = ivec2(gl_FragCoord.xy);
     vec3 c = vec3(0.0), tau = vec3(1.0);
     float covered = 0.0;
-    if (u_first == 0) {
-        c = texelFetch(u_acc_color, px, 0).rgb;
-        vec4 t = texelFetch(u_acc_transmit, px, 0);
-        tau = t.rgb;
-        covered = t.a;
-    }
+#ifndef FIRST
+    c = texelFetch(u_acc_color, px, 0).rgb;
+    vec4 t = texelFetch(u_acc_transmit, px, 0);
+    tau = t.rgb;
+    covered = t.a;
+#endif
     vec4 lc = texelFetch(u_layer_color, px, 0);
     vec3 lt = lc.a > 0.0 ? texelFetch(u_layer_transmit, px, 0).rgb : vec3(1.0);
     o_color = vec4(c + tau * lc.rgb, 1.0);

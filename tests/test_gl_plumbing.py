@@ -33,14 +33,15 @@ def test_a_compile_error_in_an_include_names_its_file_and_line(ctx, tmp_path, mo
 
 def test_a_uniform_no_program_declares_is_an_error(ctx):
     prog = gl.program(ctx, vertex_shader="fullscreen.vert", fragment_shader="resolve.frag")
-    gl.set_uniforms(prog, {"u_ss": 2})
-    assert prog["u_ss"].value == 2
-    with pytest.raises(KeyError, match="u_sss"):
-        gl.set_uniforms(prog, {"u_sss": 2})
+    gl.set_uniforms(prog, {"u_out_rows": 2})
+    assert prog["u_out_rows"].value == 2
+    with pytest.raises(KeyError, match="u_out_rowz"):
+        gl.set_uniforms(prog, {"u_out_rowz": 2})
 
 
 def test_every_sampler_reads_its_own_unit(ctx):
-    prog = gl.program(ctx, vertex_shader="fullscreen.vert", fragment_shader="resolve.frag")
+    prog = gl.program(ctx, {"HAS_ACC": True}, vertex_shader="fullscreen.vert",
+                      fragment_shader="resolve.frag")
     assert {k: prog[f"u_{k}"].value for k in ("acc_color", "acc_transmit", "opaque_color")} \
         == {k: gl.UNIT[k] for k in ("acc_color", "acc_transmit", "opaque_color")}
     assert len(set(gl.UNIT.values())) == len(gl.UNIT)

@@ -232,12 +232,15 @@ class GLDropletBackend(Backend):
             self.groups_.append(DropletGroup(spec.name, spec.ids, spec.draw_mode, vbo, progs))
         if self.groups_:                 # an empty scene has no droplet program
             set_uniforms([p for g in self.groups_ for p in g.progs], self.uni)
-        self.compose = program(ctx, None, vertex_shader="fullscreen.vert",
-                               fragment_shader="compose.frag")
-        self.resolve = program(ctx, None, vertex_shader="fullscreen.vert",
-                               fragment_shader="resolve.frag")
-        self.compose_vao = ctx.vertex_array(self.compose, [])
-        self.resolve_vao = ctx.vertex_array(self.resolve, [])
+        self.compose = {first: program(ctx, {"FIRST": first}, vertex_shader="fullscreen.vert",
+                                       fragment_shader="compose.frag")
+                        for first in (False, True)}
+        # with / without layers accumulated before the last
+        self.resolve = {acc: program(ctx, {"SS": settings["supersample"], "HAS_ACC": acc},
+                                     vertex_shader="fullscreen.vert",
+                                     fragment_shader="resolve.frag") for acc in (False, True)}
+        self.compose_vao = {first: ctx.vertex_array(p, []) for first, p in self.compose.items()}
+        self.resolve_vao = {acc: ctx.vertex_array(p, []) for acc, p in self.resolve.items()}
         self._vaos = {}
 
     def _peel_uniforms(self, settings) -> dict:
@@ -484,8 +487,7 @@ class GLDropletBackend(Backend):
         dst.fbo.use()
         bind({"acc_color": src.color, "acc_transmit": src.transmit,
               "layer_color": layer.color, "layer_transmit": layer.transmit})
-        self.compose["u_first"].value = int(k == 0)
-        self.compose_vao.render(moderngl.TRIANGLES, vertices=3)
+        self.compose_vao[k == 0].render(moderngl.TRIANGLES, vertices=3)
 
     def _resolve(self, acc: Accum | None, layer: Layer):
         """The last layer under the accumulated ones (None: it is the only one), over the
@@ -497,10 +499,8 @@ class GLDropletBackend(Backend):
               "opaque_color": self.opaque.color})
         if acc is not None:
             bind({"acc_color": acc.color, "acc_transmit": acc.transmit})
-        self.resolve["u_ss"].value = self.s["supersample"]
-        self.resolve["u_has_acc"].value = int(acc is not None)
-        self.resolve["u_out_rows"].value = self.out_size[1]
-        self.resolve_vao.render(moderngl.TRIANGLES, vertices=3)
+        self.resolve[acc is not None]["u_out_rows"].value = self.out_size[1]
+        self.resolve_vao[acc is not None].render(moderngl.TRIANGLES, vertices=3)
         return read_rgba(self.out_fbo, self.out_size)
 
     def close(self) -> None:
