@@ -2,6 +2,7 @@
 // C += tau * C_layer; tau *= tau_layer. A layer texel no droplet wrote (alpha 0) passes all.
 // The transmittance's alpha accumulates droplet coverage (a fraction with coverage =
 // analytic, where layer colours come premultiplied by it).
+#include "layer.glsl"
 in vec2 v_ndc;
 layout(location = 0) out vec4 o_color;
 layout(location = 1) out vec4 o_transmit;
@@ -19,7 +20,7 @@ void main() {
     covered = t.a;
 #endif
     vec4 lc = texelFetch(u_layer_color, px, 0);
-    vec3 lt = lc.a > 0.0 ? texelFetch(u_layer_transmit, px, 0).rgb : vec3(1.0);
+    vec3 lt = layer_passes(u_layer_transmit, px, lc.a);
     o_color = vec4(c + tau * lc.rgb, 1.0);
     o_transmit = vec4(tau * lt, covered + lc.a - covered * lc.a);   // 1 - (1-a)(1-b)
 }

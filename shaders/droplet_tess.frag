@@ -8,8 +8,12 @@ in vec3 f_pos;
 flat in vec4 f_droplet;
 flat in uint f_id;
 layout(location = 0) out vec4 o_color;
-layout(location = 1) out vec4 o_transmit;
-layout(location = 2) out uint o_id;         // droplet index + 1 (0: none), for the cascade
+#ifndef COMPOSITE_OPAQUE
+layout(location = 1) out vec4 o_transmit;   // (opaque droplets pass 1 - coverage: layer.glsl)
+#endif
+#ifdef WRITE_ID
+layout(location = 2) out uint o_id;
+#endif         // droplet index + 1 (0: none), for the cascade
 #include "opaque.glsl"
 #include "peel_done.glsl"
 #ifdef PEEL
@@ -39,8 +43,12 @@ void main() {
     DropletShade s = shade_covered(cv, gl_FragCoord.xy, f_droplet.xyz, f_droplet.w, u_eye);
     // premultiplied: the uncovered part of the pixel passes what lies behind
     o_color = vec4(cv.area * s.color, cv.area);
+#ifndef COMPOSITE_OPAQUE
     o_transmit = vec4(1.0 - cv.area + cv.area * s.transmit, cv.area);
+#endif
+#ifdef WRITE_ID
     o_id = f_id + 1u;
+#endif
 }
 #else
 void main() {
@@ -61,7 +69,11 @@ void main() {
 #endif
     DropletShade s = shade_droplet(P, f_droplet.xyz, f_droplet.w, u_eye);
     o_color = vec4(s.color, 1.0);
+#ifndef COMPOSITE_OPAQUE
     o_transmit = vec4(s.transmit, 1.0);
+#endif
+#ifdef WRITE_ID
     o_id = f_id + 1u;
+#endif
 }
 #endif

@@ -8,8 +8,12 @@ layout(depth_greater) out float gl_FragDepth;
 flat in vec4 f_droplet;
 flat in uint f_id;
 layout(location = 0) out vec4 o_color;
-layout(location = 1) out vec4 o_transmit;
+#ifndef COMPOSITE_OPAQUE
+layout(location = 1) out vec4 o_transmit;   // (opaque droplets pass 1 - coverage: layer.glsl)
+#endif
+#ifdef WRITE_ID
 layout(location = 2) out uint o_id;
+#endif
 #include "opaque.glsl"
 #include "peel_done.glsl"
 #ifdef PEEL
@@ -44,11 +48,17 @@ void main() {
     DropletShade s = shade_covered(cv, gl_FragCoord.xy, f_droplet.xyz, R, u_eye);
     // premultiplied: the uncovered part of the pixel passes what lies behind
     o_color = vec4(cv.area * s.color, cv.area);
+#ifndef COMPOSITE_OPAQUE
     o_transmit = vec4(1.0 - cv.area + cv.area * s.transmit, cv.area);
+#endif
 #else
     DropletShade s = shade_droplet(P, f_droplet.xyz, R, u_eye);
     o_color = vec4(s.color, 1.0);
+#ifndef COMPOSITE_OPAQUE
     o_transmit = vec4(s.transmit, 1.0);
 #endif
+#endif
+#ifdef WRITE_ID
     o_id = f_id + 1u;
+#endif
 }

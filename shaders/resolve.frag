@@ -3,6 +3,7 @@
 // (as compose.frag would: C + tau C_layer, tau tau_layer), saving a full-screen pass; with
 // one layer (no HAS_ACC) there is no compose pass at all. Rows are written top row first
 // (output row y holds image row H - 1 - y), so the read-back needs no flip on the CPU.
+#include "layer.glsl"
 in vec2 v_ndc;
 layout(location = 0) out vec4 o_color;
 layout(location = 1) out float o_coverage;       // alpha again, for a read-back of its own
@@ -30,7 +31,7 @@ void main() {
             covered = t.a;
 #endif
             vec4 lc = texelFetch(u_layer_color, p, 0);
-            vec3 lt = lc.a > 0.0 ? texelFetch(u_layer_transmit, p, 0).rgb : vec3(1.0);
+            vec3 lt = layer_passes(u_layer_transmit, p, lc.a);
             c += tau * lc.rgb;
             tau *= lt;
             sum += c + tau * texelFetch(u_opaque_color, p, 0).rgb;

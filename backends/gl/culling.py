@@ -28,8 +28,11 @@ def droplet_records(centers, radii, ids=None) -> bytes:
 
 
 class Culler:
-    def __init__(self, ctx, mode, small_px, n, size, uniforms, opaque_depth, hiz=None):
-        """hiz: another culler's max-depth pyramid of the same opaque depth, to share."""
+    def __init__(self, ctx, mode, small_px, n, size, uniforms, opaque_depth, hiz=None,
+                 layer_defines=None):
+        """hiz: another culler's max-depth pyramid of the same opaque depth, to share;
+        layer_defines: how the droplet layers were drawn (COMPOSITE_OPAQUE, ADAPTIVE_PEEL),
+        for the cascade's reads of them."""
         self.ctx, self.mode, self.n, self.size = ctx, mode, n, size
         self.opaque_depth = opaque_depth
         occl = mode in ("occlusion", "cascade", "occlusion-hiz")
@@ -43,8 +46,7 @@ class Culler:
         self.first = program(ctx, first_defs, varyings=varyings, **stages)
         self.later = None
         if mode == "cascade":
-            self.later = program(ctx, {"CASCADE": True,
-                                       "ADAPTIVE_PEEL": "u_peel_tau" in uniforms},
+            self.later = program(ctx, {"CASCADE": True, **(layer_defines or {})},
                                  varyings=varyings, **stages)
         if self.later is None:
             uni.pop("u_peel_tau", None)         # adaptive peeling changes only the cascade

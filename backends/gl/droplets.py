@@ -195,6 +195,8 @@ class GLDropletBackend(Backend):
                      "LOCAL_SCREEN": "screen" in settings["local_env"],
                      "LOCAL_PROBE": "probe" in settings["local_env"],
                      "ADAPTIVE_PEEL": settings["peel_epsilon"] > 0,
+                     # the droplet index per texel is read only by the cascade
+                     "WRITE_ID": settings["culling"] == "cascade",
                      "SHADE_GRID": ({1: None, 4: 2, 9: 3}[settings["shade_samples"]]
                                     if settings["coverage"] == "analytic" else None),
                      **self.defines(settings)}
@@ -232,11 +234,14 @@ class GLDropletBackend(Backend):
             self.groups_.append(DropletGroup(spec.name, spec.ids, spec.draw_mode, vbo, progs))
         if self.groups_:                 # an empty scene has no droplet program
             set_uniforms([p for g in self.groups_ for p in g.progs], self.uni)
-        self.compose = {first: program(ctx, {"FIRST": first}, vertex_shader="fullscreen.vert",
+        opaque = self.defs["COMPOSITE_OPAQUE"]
+        self.compose = {first: program(ctx, {"FIRST": first, "COMPOSITE_OPAQUE": opaque},
+                                       vertex_shader="fullscreen.vert",
                                        fragment_shader="compose.frag")
                         for first in (False, True)}
         # with / without layers accumulated before the last
-        self.resolve = {acc: program(ctx, {"SS": settings["supersample"], "HAS_ACC": acc},
+        self.resolve = {acc: program(ctx, {"SS": settings["supersample"], "HAS_ACC": acc,
+                                           "COMPOSITE_OPAQUE": opaque},
                                      vertex_shader="fullscreen.vert",
                                      fragment_shader="resolve.frag") for acc in (False, True)}
         self.compose_vao = {first: ctx.vertex_array(p, []) for first, p in self.compose.items()}
@@ -308,7 +313,8 @@ class GLDropletBackend(Backend):
                                   {**camera_uniforms(scene), "u_frustum": self.uni["u_frustum"],
                                    "u_px_scale": scene.camera.px_scale * ss,
                                    **self._peel_uniforms(settings)},
-                                  self.opaque.depth, hiz)
+                                  self.opaque.depth, hiz,
+                                  {k: self.defs[k] for k in ("COMPOSITE_OPAQUE", "ADAPTIVE_PEEL")})
                 hiz = hiz or g.culler.hiz_source()
             g.batch = min(batch, n)
             if g.culler is not None and g.batch < n:
@@ -323,7 +329,9 @@ class GLDropletBackend(Backend):
         key = (id(prog), buf)
         if key not in self._vaos:
             src = g.vbo if buf is None else g.culler.kept[buf]
-            self._vaos[key] = self.ctx.vertex_array(prog, [(src, *FORMAT)])
+            # without the cascade no stage reads the index, and the compiler drops it
+            fmt = FORMAT if "in_id" in prog else ("4f 4x", "in_droplet")
+            self._vaos[key] = self.ctx.vertex_array(prog, [(src, *fmt)])
         return self._vaos[key]
 
     def kept_ids(self, k: int) -> np.ndarray:
