@@ -8,8 +8,8 @@ because a dynamic branch between two shading models costs both on a SIMD rasteri
 llvmpipe (measured: an untaken branch to the full model cost 2.3 s of a 3.2 s 10^6 frame), so a
 droplet is given the program it needs before the frame, from its projected size.
 
-A frame runs the stages in order: opaque (-> probe) -> cull -> (draw layer -> compose)* ->
-resolve."""
+A frame runs the stages in order: opaque (-> probe) -> cull -> (draw layer k -> compose
+layer k-1)* -> resolve (which composes the last layer)."""
 from __future__ import annotations
 
 import os
@@ -210,9 +210,10 @@ class GLDropletBackend(Backend):
                     **(self.probe.uniforms() if self.probe is not None else {}),
                     **self._peel_uniforms(settings),
                     **self.uniforms(scene, settings)}
-        lod = [i for sp in specs if sp.defines.get("SUN_TABLE") for i in sp.ids]
+        lod = np.concatenate([np.zeros(0, int)] + [sp.ids for sp in specs
+                                                    if sp.defines.get("SUN_TABLE")])
         self.sun_table = (SunTable(ctx, self.defs, self.uni, scene.droplets.radii[lod])
-                          if lod else None)
+                          if len(lod) else None)
         if self.sun_table is not None:
             for sp in specs:
                 if sp.defines.get("SUN_TABLE"):
