@@ -21,8 +21,8 @@ class GLImpostorBackend(GLDropletBackend):
     stages = QUAD
     draw_mode = "POINTS"
     options = {
-        # llvmpipe 22.3, tire spray 10^6 at 1280x720: 3.9 s per frame as sprites, 5.4 s as
-        # geometry-shader quads (the same image)
+        # llvmpipe 22.3, tire spray 10^6 at 1280x720: 3.7 s per frame as sprites, 5.2 s as
+        # geometry-shader quads (the same image; docs/measurements/speed-tire-spray-1280x720.md)
         "impostor": Option("sprite", "how a droplet becomes fragments: 'sprite' (a point "
                            "sprite sized in the vertex shader; droplets larger than the "
                            "driver's largest point fall back to quads) or 'quad' (a geometry "

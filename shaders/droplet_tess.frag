@@ -12,8 +12,8 @@ layout(location = 0) out vec4 o_color;
 layout(location = 1) out vec4 o_transmit;   // (opaque droplets pass 1 - coverage: layer.glsl)
 #endif
 #ifdef WRITE_ID
-layout(location = 2) out uint o_id;
-#endif         // droplet index + 1 (0: none), for the cascade
+layout(location = 2) out uint o_id;          // droplet index + 1 (0: none), for the cascade
+#endif
 #include "opaque.glsl"
 #include "peel_done.glsl"
 #ifdef PEEL

@@ -30,6 +30,20 @@ shared vec3 part[64];
 shared float best_v[64];
 shared int best_i[64];
 
+// The work group's sum of v (every thread gets it). barrier() sits in uniform control flow:
+// every thread of the group calls this.
+vec3 group_sum(vec3 v, uint tid) {
+    part[tid] = v;
+    barrier();
+    for (uint w = 32u; w > 0u; w >>= 1u) {
+        if (tid < w) part[tid] += part[tid + w];
+        barrier();
+    }
+    vec3 total = part[0];
+    barrier();                                   // part is free again
+    return total;
+}
+
 vec3 V, E1, E2;
 float RAD;
 
@@ -81,26 +95,16 @@ void main() {
         for (int q = tid; q < FINE * FINE; q += 64)
             s += f(r0 + (float(q % FINE) + 0.5) * DR / float(FINE),
                    p0 + (float(q / FINE) + 0.5) * DP / float(FINE));
-        part[tid] = s;
-        barrier();
-        for (int w = 32; w > 0; w >>= 1) {
-            if (tid < w) part[tid] += part[tid + w];
-            barrier();
-        }
+        vec3 total = group_sum(s, uint(tid));
         if (tid == 0) {
-            cell[c] = part[0] * DR * DP / float(FINE * FINE);
+            cell[c] = total * DR * DP / float(FINE * FINE);
             key[c] = -1.0;
         }
         barrier();
     }
     vec3 sum = vec3(0.0);
     for (int c = tid; c < COARSE * COARSE; c += 64) sum += cell[c];
-    part[tid] = sum;
-    barrier();
-    for (int w = 32; w > 0; w >>= 1) {
-        if (tid < w) part[tid] += part[tid + w];
-        barrier();
-    }
+    vec3 total = group_sum(sum, uint(tid));
     // the half disc counted twice, over the disc's area pi
-    if (tid == 0) imageStore(u_out, ivec2(j, k), vec4(2.0 * part[0] / PI, 1.0));
+    if (tid == 0) imageStore(u_out, ivec2(j, k), vec4(2.0 * total / PI, 1.0));
 }

@@ -51,6 +51,24 @@ def test_hard_case_grid(table, n):
             assert rows[region]["worst_rel_t"] <= T_CAUSTIC
 
 
+def test_the_side_check_still_catches_a_swapped_side(ev):
+    """Roots too close for float32 to order are exempt from the side comparison; roots that
+    are apart are not: a solver that reports the wrong side for them must be caught."""
+    psi = nm.regions(1.5, np.random.default_rng(0))["generic"][:300]
+
+    class Swapped:
+        def entry(self, n, x):
+            out = ev.entry(n, x)
+            out["side"] = -out["side"]               # every root on the other side
+            return out
+
+    with_paths = int((ev.entry(1.5, psi)["count"] > 0).sum())
+    assert with_paths >= 10
+    assert nm.compare_entry(ev, 1.5, psi)["side_mismatch"] == 0
+    # every case with a path is caught (generic roots are never within float32 of another)
+    assert nm.compare_entry(Swapped(), 1.5, psi)["side_mismatch"] == with_paths
+
+
 def test_three_paths_near_the_back_pole(ev):
     out = ev.entry(1.5, np.array([0.01, 0.05], np.float32))
     assert list(out["count"]) == [3, 3]

@@ -7,6 +7,13 @@ import math
 import numpy as np
 
 
+def effective_distance(c):
+    """d_eff = z^2 / |c| of view-space centres c (an off-axis sphere projects stretched by
+    1 / cos^2); 0 at or behind the eye plane."""
+    z = -c[:, 2]
+    return np.where(z > 0, z * z / np.maximum(np.linalg.norm(c, axis=1), 1e-300), 0.0)
+
+
 def levels(scene, lod_px=0.5, max_level=64):
     """Tess level per droplet (0 = culled by the frustum test), and a mask of droplets whose
     level sits within rounding of a step (float32 on the GPU may land on either side)."""
@@ -20,7 +27,7 @@ def levels(scene, lod_px=0.5, max_level=64):
     for sgn in (1, -1):
         out |= (sgn * c[:, 0] - tx * z) / math.sqrt(1 + tx * tx) > R
         out |= (sgn * c[:, 1] - ty * z) / math.sqrt(1 + ty * ty) > R
-    d_eff = np.where(z > 0, z * z / np.linalg.norm(c, axis=1), 0.0)
+    d_eff = effective_distance(c)
     x = lod_px * d_eff / (R * cam.px_scale)
     a0 = 4 * np.arcsin(np.minimum(1.0, np.sqrt(0.5 * x)))
     with np.errstate(divide="ignore"):
@@ -35,9 +42,7 @@ def projected_radius_px(scene):
     """Each droplet's projected radius in output pixels, R / d_eff * px_scale (the level of
     detail's estimate); infinite at or behind the eye plane."""
     cam = scene.camera
-    c = cam.to_view(scene.droplets.centers)
-    z = -c[:, 2]
-    d_eff = np.where(z > 0, z * z / np.maximum(np.linalg.norm(c, axis=1), 1e-300), 0.0)
+    d_eff = effective_distance(cam.to_view(scene.droplets.centers))
     with np.errstate(divide="ignore"):
         return np.where(d_eff > 0, scene.droplets.radii / d_eff * cam.px_scale, np.inf)
 
