@@ -7,6 +7,10 @@
 in vec3 f_pos;
 flat in vec4 f_droplet;
 flat in uint f_id;
+#ifdef DROPLET_FLAT
+flat in vec3 f_flat_color;      // the droplet shaded once (droplet_flat.glsl)
+flat in vec3 f_flat_transmit;
+#endif
 layout(location = 0) out vec4 o_color;
 #ifndef COMPOSITE_OPAQUE
 layout(location = 1) out vec4 o_transmit;   // (opaque droplets pass 1 - coverage: layer.glsl)
@@ -40,7 +44,11 @@ void main() {
     if (z <= texelFetch(u_prev_depth, px, 0).r) discard;
 #endif
     gl_FragDepth = z;
+#ifdef DROPLET_FLAT
+    DropletShade s = DropletShade(f_flat_color, f_flat_transmit);
+#else
     DropletShade s = shade_covered(cv, gl_FragCoord.xy, f_droplet.xyz, f_droplet.w, u_eye);
+#endif
     // premultiplied: the uncovered part of the pixel passes what lies behind
     o_color = vec4(cv.area * s.color, cv.area);
 #ifndef COMPOSITE_OPAQUE
@@ -60,6 +68,9 @@ void main() {
 #ifdef PEEL
     if (gl_FragCoord.z <= texelFetch(u_prev_depth, px, 0).r) discard;
 #endif
+#ifdef DROPLET_FLAT
+    DropletShade s = DropletShade(f_flat_color, f_flat_transmit);
+#else
     vec3 P = f_pos;                 // the paper: the facet point, its normal interpolated
 #ifdef SHADE_ON_SPHERE
     // the view ray's own hit on the sphere (facets only decide coverage)
@@ -68,6 +79,7 @@ void main() {
     if (t > 0.0) P = u_eye + t * dir;
 #endif
     DropletShade s = shade_droplet(P, f_droplet.xyz, f_droplet.w, u_eye);
+#endif
     o_color = vec4(s.color, 1.0);
 #ifndef COMPOSITE_OPAQUE
     o_transmit = vec4(s.transmit, 1.0);

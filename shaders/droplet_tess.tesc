@@ -7,6 +7,12 @@ in vec4 v_droplet[];
 flat in uint v_id[];
 patch out vec4 p_droplet;     // per-patch data: the droplet and its index
 patch out uint p_id;
+#ifdef DROPLET_FLAT
+in vec3 v_flat_color[];
+in vec3 v_flat_transmit[];
+patch out vec3 p_flat_color;
+patch out vec3 p_flat_transmit;
+#endif
 uniform float u_px_scale;     // pixels per unit tangent in the output image
 uniform float u_lod_px;       // allowed error, output pixels
 uniform int u_fixed_level;    // > 0: this level for every droplet (no LOD)
@@ -16,6 +22,10 @@ void main() {
     vec4 d = v_droplet[0];
     p_droplet = d;
     p_id = v_id[0];
+#ifdef DROPLET_FLAT
+    p_flat_color = v_flat_color[0];
+    p_flat_transmit = v_flat_transmit[0];
+#endif
     vec3 cv = (u_view * vec4(d.xyz, 1.0)).xyz;
     int L;
     if (outside_frustum(cv, d.w, u_frustum.x, u_frustum.y, u_frustum.z, u_frustum.w)) {

@@ -12,6 +12,12 @@ uniform float u_target_px_scale;   // render-target pixels per unit tangent
 #endif
 flat out vec4 f_droplet;
 flat out uint f_id;
+#ifdef DROPLET_FLAT
+patch in vec3 p_flat_color;
+patch in vec3 p_flat_transmit;
+flat out vec3 f_flat_color;
+flat out vec3 f_flat_transmit;
+#endif
 
 void main() {
     vec4 d = p_droplet;
@@ -44,5 +50,9 @@ void main() {
     f_pos = world;
     f_droplet = d;
     f_id = p_id;
+#ifdef DROPLET_FLAT
+    f_flat_color = p_flat_color;
+    f_flat_transmit = p_flat_transmit;
+#endif
     gl_Position = u_proj * u_view * vec4(world, 1.0);
 }

@@ -1,12 +1,21 @@
 // Ray-cast sphere: the pixel's ray meets the droplet in float32 without cancellation, the
 // exact front point is shaded, and its depth written; depth_greater keeps early depth tests.
+// A droplet shaded once (DROPLET_FLAT, raster coverage) keeps the sprite's depth, its
+// nearest point: writing gl_FragDepth was a quarter of such a 10^6 frame on llvmpipe.
 #include "camera.glsl"
 #include "droplet_shading.glsl"
 #include "ray_sphere.glsl"
 #include "coverage.glsl"
+#if !defined(DROPLET_FLAT) || defined(COVERAGE_ANALYTIC)
+#define EXACT_DEPTH
 layout(depth_greater) out float gl_FragDepth;
+#endif
 flat in vec4 f_droplet;
 flat in uint f_id;
+#ifdef DROPLET_FLAT
+flat in vec3 f_flat_color;      // the droplet shaded once (droplet_flat.glsl)
+flat in vec3 f_flat_transmit;
+#endif
 layout(location = 0) out vec4 o_color;
 #ifndef COMPOSITE_OPAQUE
 layout(location = 1) out vec4 o_transmit;   // (opaque droplets pass 1 - coverage: layer.glsl)
@@ -35,24 +44,38 @@ void main() {
     if (t < 0.0) discard;
     vec3 P = u_eye + t * dir;
 #endif
+#ifdef EXACT_DEPTH
     vec4 clip = u_proj * u_view * vec4(P, 1.0);
     float z = 0.5 * clip.z / clip.w + 0.5;
+#else
+    float z = gl_FragCoord.z;
+#endif
     if (z < 0.0 || z > 1.0) discard;                   // beyond the near/far planes
     ivec2 px = ivec2(gl_FragCoord.xy);
     if (z >= texelFetch(u_opaque_depth, px, 0).r) discard;
 #ifdef PEEL
     if (z <= texelFetch(u_prev_depth, px, 0).r) discard;
 #endif
+#ifdef EXACT_DEPTH
     gl_FragDepth = z;
+#endif
 #ifdef COVERAGE_ANALYTIC
+#ifdef DROPLET_FLAT
+    DropletShade s = DropletShade(f_flat_color, f_flat_transmit);
+#else
     DropletShade s = shade_covered(cv, gl_FragCoord.xy, f_droplet.xyz, R, u_eye);
+#endif
     // premultiplied: the uncovered part of the pixel passes what lies behind
     o_color = vec4(cv.area * s.color, cv.area);
 #ifndef COMPOSITE_OPAQUE
     o_transmit = vec4(1.0 - cv.area + cv.area * s.transmit, cv.area);
 #endif
 #else
+#ifdef DROPLET_FLAT
+    DropletShade s = DropletShade(f_flat_color, f_flat_transmit);
+#else
     DropletShade s = shade_droplet(P, f_droplet.xyz, R, u_eye);
+#endif
     o_color = vec4(s.color, 1.0);
 #ifndef COMPOSITE_OPAQUE
     o_transmit = vec4(s.transmit, 1.0);

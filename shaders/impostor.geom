@@ -6,6 +6,12 @@ in vec4 v_droplet[];
 flat in uint v_id[];
 flat out vec4 f_droplet;
 flat out uint f_id;
+#ifdef DROPLET_FLAT
+in vec3 v_flat_color[];
+in vec3 v_flat_transmit[];
+flat out vec3 f_flat_color;
+flat out vec3 f_flat_transmit;
+#endif
 
 void main() {
     vec4 b;
@@ -15,6 +21,10 @@ void main() {
     for (int i = 0; i < 4; ++i) {
         f_droplet = v_droplet[0];
         f_id = v_id[0];
+#ifdef DROPLET_FLAT
+        f_flat_color = v_flat_color[0];
+        f_flat_transmit = v_flat_transmit[0];
+#endif
         gl_Position = vec4(corners[i], z_ndc, 1.0);
         EmitVertex();
     }

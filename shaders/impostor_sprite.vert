@@ -4,10 +4,15 @@
 // granularity; the fragment shader discards what misses the sphere. Droplets whose sprite
 // could exceed the driver's largest point are drawn as quads instead (gl_impostor.py).
 #include "impostor_bounds.glsl"
+#include "droplet_flat.glsl"
 layout(location = 0) in vec4 in_droplet;   // xyz centre, w radius
 layout(location = 1) in uint in_id;
 flat out vec4 f_droplet;
 flat out uint f_id;
+#ifdef DROPLET_FLAT
+flat out vec3 f_flat_color;     // the droplet shaded once (droplet_flat.glsl)
+flat out vec3 f_flat_transmit;
+#endif
 uniform float u_point_margin_px;
 
 void main() {
@@ -21,4 +26,7 @@ void main() {
     vec2 side = 0.5 * (b.zw - b.xy) * vec2(u_size);
     gl_PointSize = max(side.x, side.y) + u_point_margin_px;
     gl_Position = vec4(0.5 * (b.xy + b.zw), z_ndc, 1.0);
+#ifdef DROPLET_FLAT
+    droplet_flat(in_droplet.xyz, in_droplet.w, u_eye, f_flat_color, f_flat_transmit);
+#endif
 }

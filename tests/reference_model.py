@@ -136,6 +136,26 @@ class Model:
         return col, trans
 
 
+def disc_average(model, V, R, rings=200, sectors=256):
+    """The model's (colour, transmittance) averaged over the projected disc of a droplet of
+    radius R seen along the unit direction V by parallel rays: Gauss-Legendre in
+    mu = cos(incidence) (area element mu dmu, so the Fresnel rim is resolved) x a uniform
+    rule in angle."""
+    V = _unit(np.asarray(V, np.float64))
+    e1 = _unit(np.cross([0, 1, 0] if abs(V[1]) < 0.9 else [1, 0, 0], V))
+    e2 = np.cross(V, e1)
+    x, w = np.polynomial.legendre.leggauss(rings)
+    mu = 0.5 * (x + 1)
+    phi = 2 * np.pi * (np.arange(sectors) + 0.5) / sectors
+    MU, PH = (a.ravel() for a in np.meshgrid(mu, phi, indexing="ij"))
+    wt = np.repeat(w * mu, sectors) / sectors          # sums to 1: 2 mu dmu over (0, 1)
+    rho = np.sqrt(1 - MU * MU)
+    n = (rho * np.cos(PH))[:, None] * e1 + (rho * np.sin(PH))[:, None] * e2 - MU[:, None] * V
+    P = R * n
+    col, tr = model.shade(P, np.zeros_like(P), np.full(len(P), float(R)), P - V)
+    return wt @ col, wt @ tr
+
+
 def ray_sphere_front(o, d, C, R):
     """Nearest front hit distance of rays (o, d (M,3)) with spheres C (K,3), R (K,): (M,K)."""
     oc = o[None, :] - C if o.ndim == 1 else o[:, None, :] - C[None]

@@ -1,25 +1,32 @@
-"""Shading level of detail (shade_lod_px): the sun table is the full model's own average over
-a droplet's disc (baked by the real shaders on the GL device), droplets are split by their
-projected radius, and the images stay finite and unchanged above the threshold."""
+"""Shading level of detail (shade_lod_px): the sun table and the environment table are the
+full model's own averages over a droplet's disc (baked by the real shaders on the GL device),
+droplets are split by their projected radius, and the images stay finite and unchanged above
+the threshold."""
 import numpy as np
 import pytest
 
+from backends.gl import create_context
+from backends.gl.env_table import EnvTable
 from backends.gl.lod import projected_radius_px
 from backends.gl_impostor import GLImpostorBackend
 from backends.gl_tess import GLTessBackend
 from scenes import Camera, Droplets, Environment, Material, Scene, Sun
 from scenes.generators import HARD_CASES, generate
+from harness.numerics import ref_fresnel
 from tests.gl_helpers import render
+from tests.reference_model import Model, disc_average
 
 pytestmark = pytest.mark.gl
 
 
-def _big_droplet(sun_dir):
+def _big_droplet(sun_dir, sky=False, droplets=True, eye=(0, 0, 12)):
     """One droplet ~95 px in radius (about 28,000 pixels: the reference average over its
-    disc) seen almost orthographically, lit by the sun only."""
-    cam = Camera(position=(0, 0, 12), target=(0, 0, 0), resolution=(240, 240), fov_y_deg=3.5)
-    return Scene("big", cam, Droplets([(0.0, 0.0, 0.0)], [0.35]), sun=Sun(direction=sun_dir),
-                 environment=Environment(type="none"), material=Material())
+    disc) seen almost orthographically, lit by the sun only (sky: by the sky only)."""
+    cam = Camera(position=eye, target=(0, 0, 0), resolution=(240, 240), fov_y_deg=3.5)
+    d = Droplets([(0.0, 0.0, 0.0)], [0.35]) if droplets else Droplets(np.zeros((0, 3)), [])
+    return Scene("big", cam, d, material=Material(),
+                 sun=Sun(direction=sun_dir, irradiance=(0, 0, 0) if sky else (3.0, 2.9, 2.7)),
+                 environment=Environment(type="sky" if sky else "none"))
 
 
 @pytest.mark.parametrize("backend", [GLImpostorBackend, GLTessBackend])
@@ -51,6 +58,68 @@ def test_the_sun_table_is_the_full_models_disc_average(backend, sun_dir):
     assert np.ptp(lod.image[inside], axis=0).max() <= 1e-5
 
 
+@pytest.mark.parametrize("backend", [GLImpostorBackend, GLTessBackend])
+@pytest.mark.parametrize("composite", ["opaque", "transmit"])
+@pytest.mark.parametrize("view", [(0, 0, 12), (3, 8, 8.5), (-6, -4, 9.5), (2, -11, 4)])
+def test_the_environment_table_is_the_full_models_disc_average(backend, composite, view):
+    """Sky only: a big droplet drawn by the per-droplet level of detail, from four
+    directions, against the float64 model (tests/reference_model.py) averaged over its disc:
+    opaque, every covered pixel is that average; transmit, it is the average colour plus
+    the average transmittance times the sky behind the pixel. Measured within 0.14 % here
+    (the x4-supersampled GL image itself comes out ~1 % low: its rim, where Fresnel
+    reflection climbs to 1, is under-resolved); a wrong lat-long convention, a missing term
+    or a transmittance from the wrong table is off by 10-100 %."""
+    sc = _big_droplet((0, -1, 0), sky=True, eye=view)
+    bare = _big_droplet((0, -1, 0), sky=True, droplets=False, eye=view)
+    lod = render(sc, backend=backend, composite=composite,
+                 shade_lod_px=projected_radius_px(sc)[0] * 1.5)
+    assert "DROPLET_FLAT" in lod.extra["defines"] and "SUN_TABLE" not in lod.extra["defines"]
+    col, tr = disc_average(Model(sc, composite=composite), -np.asarray(view), 0.35)
+    inside = lod.coverage > 0.99
+    assert inside.sum() > 20000
+    want = col + tr * render(bare, backend=backend, composite=composite).image[inside]
+    np.testing.assert_allclose(lod.image[inside], want, rtol=5e-3)
+    if composite == "opaque":
+        assert np.ptp(lod.image[inside], axis=0).max() <= 1e-5     # one value per droplet
+
+
+def test_the_transmittance_table_against_a_float64_quadrature():
+    """The transmit composite's disc-averaged transmittance T(view)^2 exp(-chi chord) (it
+    depends on the radius only: absorption), read from the baked table at each radius bin,
+    against float64 Gauss-Legendre quadrature in u = rho^2."""
+    ctx = create_context()
+    try:
+        m = Material()
+        radii = [2e-4, 3e-3]
+        t = EnvTable(ctx, {"HAS_ABSORPTION": True}, {"u_ior": m.ior, "u_chi": m.absorption},
+                     radii)
+        _, tr = t.read()
+    finally:
+        ctx.release()
+    assert t.bins == 4 and np.ptp(tr, axis=1).max() <= 1e-6
+    x, w = np.polynomial.legendre.leggauss(400)
+    u = 0.5 * (x + 1)                                # rho^2 in (0, 1), weight 1/2
+    ci = np.sqrt(1 - u)
+    ct = np.sqrt(1 - u / m.ior ** 2)
+    T, _ = ref_fresnel(ci, m.ior)
+    for k, R in enumerate(np.geomspace(*radii, 4)):
+        chord = 2 * R * ct
+        ref = [0.5 * np.sum(w * T * T * np.exp(-chi * chord)) for chi in m.absorption]
+        np.testing.assert_allclose(tr[k, 0], ref, rtol=2e-3)
+
+
+def test_the_environment_per_pixel_where_it_cannot_be_tabulated():
+    """shade_lod_env = pixel, and the local scene (screen), keep the environment per pixel:
+    no per-droplet shading; the default with the cubemap shades per droplet."""
+    scene = generate("tire-spray", 500, 4, resolution=(160, 90))
+    on = render(scene, backend=GLImpostorBackend, shade_lod_px=1000)
+    assert "DROPLET_FLAT" in on.extra["defines"]
+    for kw in ({"shade_lod_env": "pixel"}, {"local_env": "screen"}):
+        fr = render(scene, backend=GLImpostorBackend, shade_lod_px=1000, **kw)
+        assert "DROPLET_FLAT" not in fr.extra["defines"], kw
+        assert "SUN_TABLE" in fr.extra["defines"], kw
+
+
 def test_droplets_are_split_by_projected_radius_and_the_rest_is_unchanged():
     scene = generate("tire-spray", 3000, 4, resolution=(320, 180), params={"radius_mm": 8})
     px = projected_radius_px(scene)
@@ -76,5 +145,7 @@ def test_droplets_are_split_by_projected_radius_and_the_rest_is_unchanged():
 def test_hard_cases_finite_with_the_level_of_detail(case):
     scene = generate("hard-cases", 40, 0, params={"case": case})
     for backend in (GLImpostorBackend, GLTessBackend):
-        fr = render(scene, backend=backend, shade_lod_px=1000, composite="transmit")
-        assert np.isfinite(fr.image).all() and fr.image.min() >= 0, backend
+        for env in ("table", "pixel"):
+            fr = render(scene, backend=backend, shade_lod_px=1000, composite="transmit",
+                        shade_lod_env=env)
+            assert np.isfinite(fr.image).all() and fr.image.min() >= 0, (backend, env)

@@ -24,6 +24,7 @@ from . import (OpaqueScene, Timer, bind, camera_uniforms, compute, create_contex
                device_string, egl_device_env, frustum_uniform, inv_view_proj, program,
                read_rgba, set_uniforms)
 from .culling import FORMAT, MODES, Culler, droplet_records
+from .env_table import EnvTable
 from .lod import projected_radius_px
 from .probe import Probe
 from .sun_table import SunTable
@@ -131,6 +132,12 @@ class GLDropletBackend(Backend):
                                "table of the full model's average over their disc (baked at "
                                "prepare) instead of solving every refracted sun path per "
                                "pixel; 0 = off", float, lo=0, hi=1000),
+        "shade_lod_env": Option("table", "with shade_lod_px: the environment's light on a "
+                                "level-of-detail droplet: 'table' (the full model's average "
+                                "over its disc per view direction, baked at prepare, so the "
+                                "droplet is shaded once, in the vertex stage; with local_env "
+                                "= cubemap only, else per pixel) or 'pixel' (per pixel, as "
+                                "the full model)", str, choices=("table", "pixel")),
         "probe_size": Option(128, "local_env probe: pixels per cube face", int, lo=8, hi=2048),
         "device": Option(-1, "EGL device index; -1 = the driver's default", int, lo=-1, hi=64),
     }
@@ -210,17 +217,11 @@ class GLDropletBackend(Backend):
                     **(self.probe.uniforms() if self.probe is not None else {}),
                     **self._peel_uniforms(settings),
                     **self.uniforms(scene, settings)}
-        lod = np.concatenate([np.zeros(0, int)] + [sp.ids for sp in specs
-                                                    if sp.defines.get("SUN_TABLE")])
-        self.sun_table = (SunTable(ctx, self.defs, self.uni, scene.droplets.radii[lod])
-                          if len(lod) else None)
-        if self.sun_table is not None:
-            for sp in specs:
-                if sp.defines.get("SUN_TABLE"):
-                    sp.uniforms.update(self.sun_table.uniforms)
+        self.sun_table = self._table(SunTable, "SUN_TABLE", specs, scene)
+        self.env_table = self._table(EnvTable, "DROPLET_FLAT", specs, scene)
         d = scene.droplets
         self.groups_ = []
-        # run.json's defines: the shared ones and every group's own (SUN_TABLE)
+        # run.json's defines: the shared ones and every group's own (SUN_TABLE, ...)
         self.defines_used = sorted({k for k, v in self.defs.items() if v} |
                                    {k for sp in specs if len(sp.ids)
                                     for k, v in sp.defines.items() if v})
@@ -249,6 +250,21 @@ class GLDropletBackend(Backend):
         self.resolve_vao = {acc: ctx.vertex_array(p, []) for acc, p in self.resolve.items()}
         self._vaos = {}
 
+    def _table(self, cls, define, specs, scene):
+        """The level of detail's table `cls` over the droplets of the groups with `define`
+        (None if there are none); those groups get its uniforms."""
+        on = [sp for sp in specs if sp.defines.get(define) and len(sp.ids)]
+        if not on:
+            return None
+        if self.opaque.env_tex is not None:
+            bind({"env": self.opaque.env_tex})          # the bake reads the environment
+        ids = np.concatenate([sp.ids for sp in on])
+        extra = {"environment": scene.environment.type} if cls is EnvTable else {}
+        table = cls(self.ctx, self.defs, self.uni, scene.droplets.radii[ids], **extra)
+        for sp in on:
+            sp.uniforms.update(table.uniforms)
+        return table
+
     def _peel_uniforms(self, settings) -> dict:
         """Adaptive peeling's transmittance threshold: epsilon over the brightest radiance
         behind (environment, occluder textures; a sun glint seen through a droplet can be
@@ -260,10 +276,14 @@ class GLDropletBackend(Backend):
 
     def _lod_split(self, specs, scene, settings) -> list[GroupSpec]:
         """Each group split by the shading level of detail: droplets below shade_lod_px
-        (projected radius, output pixels) in a copy of the group with the sun table."""
+        (projected radius, output pixels) in a copy of the group with the sun table, and
+        shaded once per droplet where the environment's share can be tabulated (only the
+        cubemap: the local scene differs per droplet)."""
         px = settings["shade_lod_px"]
-        if px <= 0 or not self.defs["HAS_SUN"]:
+        flat = settings["shade_lod_env"] == "table" and settings["local_env"] == "cubemap"
+        if px <= 0 or not (self.defs["HAS_SUN"] or flat):
             return specs
+        lod_defs = {"SUN_TABLE": self.defs["HAS_SUN"], "DROPLET_FLAT": flat}
         small = projected_radius_px(scene) < px
         out = []
         for sp in specs:
@@ -271,7 +291,7 @@ class GLDropletBackend(Backend):
             out += [GroupSpec(sp.name, sp.ids[~lod], sp.stages, sp.draw_mode, sp.defines,
                               dict(sp.uniforms)),
                     GroupSpec(sp.name + "-lod", sp.ids[lod], sp.stages, sp.draw_mode,
-                              {**sp.defines, "SUN_TABLE": True}, dict(sp.uniforms))]
+                              {**sp.defines, **lod_defs}, dict(sp.uniforms))]
         return out
 
     def _allocate(self):
@@ -461,6 +481,8 @@ class GLDropletBackend(Backend):
             bind({"env": self.opaque.env_tex})
         if self.sun_table is not None:
             bind({"sun_table": self.sun_table.texture})
+        if self.env_table is not None:
+            bind({"env_table": self.env_table.color, "env_table_t": self.env_table.transmit})
         if k > 0:
             bind({"prev_depth": self.layers[(k - 1) % 2].depth})
         self._bind_peeled(k, acc)

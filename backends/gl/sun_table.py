@@ -13,14 +13,21 @@ ANGLES = 64           # texels over 0..180 degrees between view and sun directio
 MAX_BINS = 4          # radius bins (log-spaced) when the droplets absorb
 
 
+def radius_bins(radii, defines: dict, bins: int) -> tuple[float, float, int, tuple]:
+    """Log-spaced radius bins of a droplet table: (log r_min, log r_max, bins, the shader's
+    (offset, scale) of a radius's bin). One bin without absorption: the average of the
+    other terms does not depend on the radius."""
+    r = np.asarray(radii, np.float64)
+    lo, hi = math.log(r.min()), math.log(r.max())
+    n = bins if defines.get("HAS_ABSORPTION") and hi - lo > 1e-6 else 1
+    return lo, hi, n, (lo, (n - 1) / (hi - lo) if n > 1 else 0.0)
+
+
 class SunTable:
     def __init__(self, ctx, defines: dict, uniforms: dict, radii, angles=ANGLES,
                  bins=MAX_BINS, sizes: dict | None = None):
         """sizes: the bake's COARSE / REFINE / FINE (shaders/sun_table.comp), to measure it."""
-        r = np.asarray(radii, np.float64)
-        lo, hi = math.log(r.min()), math.log(r.max())
-        # without absorption the average does not depend on the radius
-        self.bins = bins if defines.get("HAS_ABSORPTION") and hi - lo > 1e-6 else 1
+        lo, hi, self.bins, r_uniform = radius_bins(radii, defines, bins)
         sun_only = {k: v for k, v in defines.items()
                     if k in ("HAS_SUN", "HAS_DIFFUSE", "HAS_ABSORPTION", "PATHS_FIRST")}
         prog = compute(ctx, "sun_table.comp", {**sun_only, **(sizes or {})})
@@ -36,9 +43,7 @@ class SunTable:
         prog.run(angles, self.bins, 1)
         ctx.memory_barrier()
         self.angles = angles
-        self.uniforms = {"u_sun_table_r": (lo, (self.bins - 1) / (hi - lo) if self.bins > 1
-                                           else 0.0),
-                         "u_sun_table_bins": self.bins}
+        self.uniforms = {"u_sun_table_r": r_uniform, "u_sun_table_bins": self.bins}
 
     def read(self) -> np.ndarray:
         """(bins, angles, 3) float32, for tests and measurements."""

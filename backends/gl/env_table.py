@@ -1,0 +1,50 @@
+"""The per-droplet level of detail's environment table (shaders/droplet_flat.glsl): baked once
+per prepare on the GL device by shaders/env_table.comp from the same shading library and
+defines as the droplet programs (without the sun and the local scene), so each level-of-detail
+droplet is shaded once, in the vertex stage, by the full model's own average over its disc.
+The environment depends on elevation only (scenes/environment.py), so the table is a
+function of the view direction's polar angle and of the radius."""
+from __future__ import annotations
+
+import numpy as np
+
+from . import UNIT, compute
+from .sun_table import MAX_BINS, radius_bins
+
+POLAR = 64            # texels over 0..180 degrees from +y (the average is smooth in it)
+SYMMETRIC = ("sky", "none")    # environment types that depend on elevation only
+
+
+class EnvTable:
+    def __init__(self, ctx, defines: dict, uniforms: dict, radii, environment="sky",
+                 polar=POLAR, bins=MAX_BINS, sizes: dict | None = None):
+        """environment: its type; sizes: the bake's RINGS / SECTORS (shaders/env_table.comp),
+        to measure it."""
+        if environment not in SYMMETRIC:
+            raise NotImplementedError(f"the environment table assumes an environment that "
+                                      f"depends on elevation only, not {environment!r}")
+        lo, hi, self.bins, r_uniform = radius_bins(radii, defines, bins)
+        env_only = {k: v for k, v in defines.items()
+                    if k in ("HAS_ENV", "HAS_ABSORPTION", "COMPOSITE_OPAQUE")}
+        prog = compute(ctx, "env_table.comp", {**env_only, **(sizes or {})})
+        for k, v in {"u_env": UNIT["env"], "u_ior": uniforms["u_ior"], "u_chi": uniforms["u_chi"],
+                     "u_texels": (polar, self.bins), "u_r_range": (lo, hi)}.items():
+            if prog.get(k, None) is not None:     # optimised out when the scene lacks it
+                prog[k].value = v
+        shape = (polar, self.bins)
+        self.color = ctx.texture(shape, 4, dtype="f4")
+        self.transmit = ctx.texture(shape, 4, dtype="f4")
+        for t in (self.color, self.transmit):
+            t.repeat_x = t.repeat_y = False
+        self.color.bind_to_image(0, read=False, write=True)
+        self.transmit.bind_to_image(1, read=False, write=True)
+        prog.run(*shape)
+        ctx.memory_barrier()
+        self.shape = shape
+        self.uniforms = {"u_env_table_r": r_uniform, "u_env_table_bins": self.bins}
+
+    def read(self) -> tuple[np.ndarray, np.ndarray]:
+        """(colour, transmittance), each (bins, polar, 3) float32, for tests."""
+        w, b = self.shape
+        return tuple(np.frombuffer(t.read(), np.float32).reshape(b, w, 4)[..., :3].copy()
+                     for t in (self.color, self.transmit))
