@@ -3,7 +3,7 @@
   .venv/bin/python docs/measurements/speed_runs.py \
       '[[10000, [1280, 720], "gl-impostor", {"shade_lod_px": 4}], [10000, [1280, 720], "vtk-sphere", {}]]' out.json
 DB_ROOT=<another checkout> times that checkout's backends instead."""
-import json, sys, time, statistics
+import json, sys, time
 sys.path.insert(0, __import__('os').environ.get('DB_ROOT', str(__import__('pathlib').Path(__file__).resolve().parents[2])))
 import numpy as np
 from scenes.generators import tire_spray
