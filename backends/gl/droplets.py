@@ -24,7 +24,7 @@ from . import (OpaqueScene, Timer, bind, camera_uniforms, compute, create_contex
                device_string, egl_device_env, frustum_uniform, inv_view_proj, program,
                read_rgba, set_uniforms)
 from .culling import FORMAT, MODES, Culler, droplet_records
-from .env_table import EnvTable
+from .env_table import SYMMETRIC, EnvTable
 from .lod import projected_radius_px
 from .probe import Probe
 from .sun_table import SunTable
@@ -259,8 +259,7 @@ class GLDropletBackend(Backend):
         if self.opaque.env_tex is not None:
             bind({"env": self.opaque.env_tex})          # the bake reads the environment
         ids = np.concatenate([sp.ids for sp in on])
-        extra = {"environment": scene.environment.type} if cls is EnvTable else {}
-        table = cls(self.ctx, self.defs, self.uni, scene.droplets.radii[ids], **extra)
+        table = cls(self.ctx, self.defs, self.uni, scene.droplets.radii[ids])
         for sp in on:
             sp.uniforms.update(table.uniforms)
         return table
@@ -278,9 +277,11 @@ class GLDropletBackend(Backend):
         """Each group split by the shading level of detail: droplets below shade_lod_px
         (projected radius, output pixels) in a copy of the group with the sun table, and
         shaded once per droplet where the environment's share can be tabulated (only the
-        cubemap: the local scene differs per droplet)."""
+        cubemap, not the local scene, which differs per droplet; and an environment that
+        depends on elevation only)."""
         px = settings["shade_lod_px"]
-        flat = settings["shade_lod_env"] == "table" and settings["local_env"] == "cubemap"
+        flat = (settings["shade_lod_env"] == "table" and settings["local_env"] == "cubemap"
+                and scene.environment.type in SYMMETRIC)
         if px <= 0 or not (self.defs["HAS_SUN"] or flat):
             return specs
         lod_defs = {"SUN_TABLE": self.defs["HAS_SUN"], "DROPLET_FLAT": flat}

@@ -12,17 +12,14 @@ from . import UNIT, compute
 from .sun_table import MAX_BINS, radius_bins
 
 POLAR = 64            # texels over 0..180 degrees from +y (the average is smooth in it)
-SYMMETRIC = ("sky", "none")    # environment types that depend on elevation only
+SYMMETRIC = ("sky", "none")    # environment types that depend on elevation only: another
+                               # type keeps the environment per pixel (droplets.py)
 
 
 class EnvTable:
-    def __init__(self, ctx, defines: dict, uniforms: dict, radii, environment="sky",
-                 polar=POLAR, bins=MAX_BINS, sizes: dict | None = None):
-        """environment: its type; sizes: the bake's RINGS / SECTORS (shaders/env_table.comp),
-        to measure it."""
-        if environment not in SYMMETRIC:
-            raise NotImplementedError(f"the environment table assumes an environment that "
-                                      f"depends on elevation only, not {environment!r}")
+    def __init__(self, ctx, defines: dict, uniforms: dict, radii, polar=POLAR, bins=MAX_BINS,
+                 sizes: dict | None = None):
+        """sizes: the bake's RINGS / SECTORS (shaders/env_table.comp), to measure it."""
         lo, hi, self.bins, r_uniform = radius_bins(radii, defines, bins)
         env_only = {k: v for k, v in defines.items()
                     if k in ("HAS_ENV", "HAS_ABSORPTION", "COMPOSITE_OPAQUE")}
