@@ -138,3 +138,33 @@ def test_adaptive_peeling_drops_only_what_cannot_show(backend):
     kept = lambda f: sum(p["kept"] for p in f.counts["culling_passes"][1:])   # noqa: E731
     assert kept(ada) < kept(full)
     assert "ADAPTIVE_PEEL" in ada.extra["defines"] and "ADAPTIVE_PEEL" not in full.extra["defines"]
+
+
+@pytest.mark.parametrize("backend", ["gl-tess", "gl-impostor"])
+@pytest.mark.parametrize("mode", MODES)
+def test_the_compute_stage_keeps_the_droplets_transform_feedback_keeps(backend, mode):
+    """cull_stage = compute runs the same test (shaders/cull_test.glsl) in a compute shader:
+    every pass keeps the same set of droplets as transform feedback (in another order), with
+    small_px and adaptive peeling too, and the image is the same."""
+    from backends.gl_impostor import GLImpostorBackend
+    cls = {"gl-tess": GLTessBackend, "gl-impostor": GLImpostorBackend}[backend]
+    scene = generate("tire-spray", 6000, seed=2, resolution=(320, 180))
+    kw = dict(composite="transmit", peel_layers=4, culling=mode, small_px=0.3,
+              peel_epsilon=1e-3, warmup=0, frames=1)
+    out = {}
+    for stage in ("feedback", "compute"):
+        b = cls()
+        b.prepare(scene, b.settings({**kw, "cull_stage": stage}))
+        try:
+            fr = b.render()
+            out[stage] = fr, [b.kept_ids(k) for k in range(len(fr.counts["culling_passes"]))]
+        finally:
+            b.close()
+    (fa, ka), (fb, kb) = out["feedback"], out["compute"]
+    assert len(ka) == len(kb) >= 1 and 0 < len(ka[0]) < 6000
+    if mode == "cascade":
+        assert len(ka) >= 3
+    for k, (a, b) in enumerate(zip(ka, kb)):
+        np.testing.assert_array_equal(a, b, err_msg=f"pass {k}")
+    # the draw order differs: only exact depth ties could resolve differently
+    assert (np.abs(fa.image - fb.image).max(-1) > 1e-6).mean() <= 1e-4

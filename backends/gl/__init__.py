@@ -69,10 +69,15 @@ def program(ctx, defines=None, varyings=(), **stages):
 def compute(ctx, name, defines=None):
     """A compute shader from a shader file (errors as file:line, like `program`)."""
     import moderngl
+    src = shaders.source(name, defines)
     try:
-        return ctx.compute_shader(shaders.source(name, defines))
+        prog = ctx.compute_shader(src)
     except moderngl.Error as e:
         raise ShaderError(shaders.explain(str(e))) from None
+    prog.extra = {"source": src, "files": (name,)}
+    set_uniforms(prog, {f"u_{k}": v for k, v in UNIT.items()
+                        if prog.get(f"u_{k}", None) is not None})
+    return prog
 
 
 def set_uniforms(progs, values: dict):
@@ -84,8 +89,8 @@ def set_uniforms(progs, values: dict):
             raise KeyError(f"no program of {[p.extra['files'] for p in progs]} declares {k}")
     for prog in progs:
         for k, v in values.items():
-            if k in prog:
-                u = prog[k]
+            u = prog.get(k, None)               # (a compute shader has no `in`)
+            if u is not None:
                 if isinstance(v, np.ndarray) and v.shape == (4, 4):
                     u.write(v.T.astype("f4").tobytes())      # GL is column-major
                 else:

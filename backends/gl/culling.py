@@ -1,9 +1,11 @@
-"""Droplet culling for the GL backends (paper 2.3): transform-feedback passes whose geometry
-shader (shaders/cull.geom) keeps a droplet only if it can still show, writing the kept ones
-to a buffer in the input's format and counting them into an indirect draw command, so the
-draw that follows needs no CPU round trip. Modes: occlusion (against the opaque depth),
-occlusion-hiz (against a max-depth mip pyramid), cascade (occlusion, then before each
-depth-peeling layer against the previous layer); small_px culls by projected size first."""
+"""Droplet culling for the GL backends (paper 2.3): passes that keep a droplet only if it can
+still show (shaders/cull_test.glsl), writing the kept ones to a buffer in the input's format
+and counting them into an indirect draw command, so the draw that follows needs no CPU round
+trip. A pass is transform feedback through a geometry shader (shaders/cull.geom, the paper)
+or a compute shader appending with an atomic counter (shaders/cull.comp). Modes: occlusion
+(against the opaque depth), occlusion-hiz (against a max-depth mip pyramid), cascade
+(occlusion, then before each depth-peeling layer against the previous layer); small_px culls
+by projected size first."""
 from __future__ import annotations
 
 import math
@@ -13,6 +15,7 @@ import numpy as np
 from . import UNIT, bind, compute, program, set_uniforms
 
 MODES = ("none", "occlusion", "cascade", "occlusion-hiz")
+STAGES = ("feedback", "compute")
 CMD_RESET = np.array([0, 1, 0, 0], np.uint32).tobytes()   # count, instances, first, base
 FORMAT = ("4f 1u", "in_droplet", "in_id")                  # centre, radius; droplet index
 STRIDE = 20
@@ -29,11 +32,13 @@ def droplet_records(centers, radii, ids=None) -> bytes:
 
 class Culler:
     def __init__(self, ctx, mode, small_px, n, size, uniforms, opaque_depth, hiz=None,
-                 layer_defines=None):
+                 layer_defines=None, stage="feedback", source=None):
         """hiz: another culler's max-depth pyramid of the same opaque depth, to share;
         layer_defines: how the droplet layers were drawn (COMPOSITE_OPAQUE, ADAPTIVE_PEEL),
-        for the cascade's reads of them."""
+        for the cascade's reads of them; stage: transform 'feedback' or 'compute' (which
+        reads the n droplet records from `source`)."""
         self.ctx, self.mode, self.n, self.size = ctx, mode, n, size
+        self.stage, self.source = stage, source
         self.opaque_depth = opaque_depth
         occl = mode in ("occlusion", "cascade", "occlusion-hiz")
         first_defs = {"OCCLUSION": occl, "HIZ": mode == "occlusion-hiz",
@@ -43,11 +48,17 @@ class Culler:
                "u_hiz_levels": 1 + int(math.floor(math.log2(max(size)))),
                "u_inv_proj": np.linalg.inv(uniforms["u_proj"])}
         varyings = ["o_droplet", "o_id"]
-        self.first = program(ctx, first_defs, varyings=varyings, **stages)
+
+        def make(defs):
+            if stage == "compute":
+                return compute(ctx, "cull.comp", defs)
+            return program(ctx, defs, varyings=varyings, **stages)
+        self.first = make(first_defs)
         self.later = None
         if mode == "cascade":
-            self.later = program(ctx, {"CASCADE": True, **(layer_defines or {})},
-                                 varyings=varyings, **stages)
+            self.later = make({"CASCADE": True, **(layer_defines or {})})
+        if stage == "compute":
+            uni["u_n"] = n
         if self.later is None:
             uni.pop("u_peel_tau", None)         # adaptive peeling changes only the cascade
         set_uniforms([p for p in (self.first, self.later) if p is not None], uni)
@@ -100,8 +111,7 @@ class Culler:
         if self.hiz is not None:
             bind({"hiz": self.hiz})
         self.first["u_limit_by_input"].value = 0
-        vao_all(self.first).transform(self.kept[0], vertices=self.n)
-        self.ctx.memory_barrier()
+        self._run(self.first, vao_all, self.source, self.kept[0])
         return 0, cmd
 
     def layer_pass(self, k, vao_kept, prev_depth, prev_id):
@@ -116,9 +126,21 @@ class Culler:
         self.cmds[k - 1].bind_to_storage_buffer(1)
         bind({"prev_depth": prev_depth, "prev_id": prev_id})
         self.later["u_limit_by_input"].value = 1
-        vao_kept(self.later, src).transform(self.kept[dst], vertices=self.n)
-        self.ctx.memory_barrier()
+        self._run(self.later, lambda p: vao_kept(p, src), self.kept[src], self.kept[dst])
         return dst, cmd
+
+    def _run(self, prog, vao, src, dst):
+        """One pass over n input records: transform feedback through vao(prog), or the
+        compute shader reading src."""
+        if self.stage == "compute":
+            src.bind_to_storage_buffer(2)
+            dst.bind_to_storage_buffer(3)
+            groups = max(1, -(-self.n // 256))     # cull.comp's GROUP
+            gx = min(groups, 65535)                # the guaranteed work-group count per axis
+            prog.run(gx, -(-groups // gx), 1)
+        else:
+            vao(prog).transform(dst, vertices=self.n)
+        self.ctx.memory_barrier()
 
     def kept_ids(self, k: int) -> np.ndarray:
         """Indices of the droplets pass k kept (for tests; reads the GPU buffers)."""

@@ -23,7 +23,7 @@ from ..base import Backend, Frame, Option
 from . import (OpaqueScene, Timer, bind, camera_uniforms, compute, create_context,
                device_string, egl_device_env, frustum_uniform, inv_view_proj, program,
                read_rgba, set_uniforms)
-from .culling import FORMAT, MODES, Culler, droplet_records
+from .culling import FORMAT, MODES, STAGES, Culler, droplet_records
 from .env_table import SYMMETRIC, EnvTable
 from .lod import projected_radius_px
 from .probe import Probe
@@ -104,6 +104,11 @@ class GLDropletBackend(Backend):
         "culling": Option("none", "culling: none, occlusion (transform feedback against the "
                           "opaque depth), cascade (also before each peel layer), occlusion-hiz "
                           "(max-depth mip pyramid)", str, choices=MODES),
+        "cull_stage": Option("feedback", "what runs a culling pass: 'feedback' (transform "
+                             "feedback through a geometry shader, the paper) or 'compute' (a "
+                             "compute shader appending the kept droplets with an atomic "
+                             "counter; the same droplets, in another order)", str,
+                             choices=STAGES),
         "small_px": Option(0.0, "cull droplets whose projected radius is below this many "
                            "pixels (0 = off); works with every culling mode", float, lo=0,
                            hi=1000),
@@ -336,7 +341,8 @@ class GLDropletBackend(Backend):
                                    "u_px_scale": scene.camera.px_scale * ss,
                                    **self._peel_uniforms(settings)},
                                   self.opaque.depth, hiz,
-                                  {k: self.defs[k] for k in ("COMPOSITE_OPAQUE", "ADAPTIVE_PEEL")})
+                                  {k: self.defs[k] for k in ("COMPOSITE_OPAQUE", "ADAPTIVE_PEEL")},
+                                  settings["cull_stage"], g.vbo)
                 hiz = hiz or g.culler.hiz_source()
             g.batch = min(batch, n)
             if g.culler is not None and g.batch < n:

@@ -96,7 +96,9 @@ def test_gl(benchmark, backend, scene_name, size, culling):
     pytest.param({"impostor": "quad"}, id="quad"), pytest.param({}, id="sprite"),
     pytest.param({"shade_lod_px": 4, "shade_lod_env": "pixel"}, id="sprite-lod4-envpixel"),
     pytest.param({"shade_lod_px": 4}, id="sprite-lod4"),
-    pytest.param({"shade_lod_px": 4, "culling": "cascade"}, id="sprite-lod4-cascade")])
+    pytest.param({"shade_lod_px": 4, "culling": "cascade"}, id="sprite-lod4-cascade"),
+    pytest.param({"shade_lod_px": 4, "culling": "cascade", "cull_stage": "compute"},
+                 id="sprite-lod4-cascade-compute")])
 @pytest.mark.parametrize("size", SIZES)
 def test_impostor_speed(benchmark, size, variant):
     """#17's configurations at 1280x720 on tire spray, the default composite: the geometry
@@ -111,7 +113,9 @@ def test_impostor_speed(benchmark, size, variant):
     pytest.param({}, id="full"),
     pytest.param({"shade_lod_px": 4, "shade_lod_env": "pixel"}, id="lod4-envpixel"),
     pytest.param({"shade_lod_px": 4}, id="lod4"),
-    pytest.param({"shade_lod_px": 4, "culling": "cascade"}, id="lod4-cascade")])
+    pytest.param({"shade_lod_px": 4, "culling": "cascade"}, id="lod4-cascade"),
+    pytest.param({"shade_lod_px": 4, "culling": "cascade", "cull_stage": "compute"},
+                 id="lod4-cascade-compute")])
 @pytest.mark.parametrize("size", SIZES)
 def test_tess_lod_speed(benchmark, size, variant):
     scene = generate("tire-spray", size, 0, resolution=(1280, 720))
