@@ -74,7 +74,9 @@ def _visible_droplets(scene, size):
 def test_kept_set_is_a_superset_of_the_visible(mode):
     scene = generate("tire-spray", 400, seed=3, resolution=(160, 90), params={"radius_mm": 12})
     b = GLTessBackend()
-    b.prepare(scene, b.settings({"culling": mode, "composite": "transmit", "warmup": 0}))
+    # one layer: the first pass's list is the last (the cascade's later passes overwrite it)
+    b.prepare(scene, b.settings({"culling": mode, "composite": "transmit", "peel_layers": 1,
+                                 "warmup": 0}))
     b.render()
     kept = b.kept_ids(0)
     size = b.size
@@ -145,26 +147,27 @@ def test_adaptive_peeling_drops_only_what_cannot_show(backend):
 def test_the_compute_stage_keeps_the_droplets_transform_feedback_keeps(backend, mode):
     """cull_stage = compute runs the same test (shaders/cull_test.glsl) in a compute shader:
     every pass keeps the same set of droplets as transform feedback (in another order), with
-    small_px and adaptive peeling too, and the image is the same."""
+    small_px and adaptive peeling too, and the image is the same. (The cascade's lists
+    ping-pong, so pass k is read from a frame of k + 1 layers.)"""
     from backends.gl_impostor import GLImpostorBackend
     cls = {"gl-tess": GLTessBackend, "gl-impostor": GLImpostorBackend}[backend]
     scene = generate("tire-spray", 6000, seed=2, resolution=(320, 180))
-    kw = dict(composite="transmit", peel_layers=4, culling=mode, small_px=0.3,
-              peel_epsilon=1e-3, warmup=0, frames=1)
-    out = {}
-    for stage in ("feedback", "compute"):
+
+    def run(stage, layers):
         b = cls()
-        b.prepare(scene, b.settings({**kw, "cull_stage": stage}))
+        b.prepare(scene, b.settings(dict(composite="transmit", peel_layers=layers,
+                                         culling=mode, small_px=0.3, peel_epsilon=1e-3,
+                                         cull_stage=stage, warmup=0, frames=1)))
         try:
             fr = b.render()
-            out[stage] = fr, [b.kept_ids(k) for k in range(len(fr.counts["culling_passes"]))]
+            return fr, b.kept_ids(len(fr.counts["culling_passes"]) - 1)
         finally:
             b.close()
-    (fa, ka), (fb, kb) = out["feedback"], out["compute"]
-    assert len(ka) == len(kb) >= 1 and 0 < len(ka[0]) < 6000
-    if mode == "cascade":
-        assert len(ka) >= 3
-    for k, (a, b) in enumerate(zip(ka, kb)):
-        np.testing.assert_array_equal(a, b, err_msg=f"pass {k}")
-    # the draw order differs: only exact depth ties could resolve differently
-    assert (np.abs(fa.image - fb.image).max(-1) > 1e-6).mean() <= 1e-4
+    for layers in (1, 2, 3, 4) if mode == "cascade" else (4,):
+        (fa, ka), (fb, kb) = run("feedback", layers), run("compute", layers)
+        assert fa.counts["culling_passes"] == fb.counts["culling_passes"]
+        assert 0 < len(ka) < 6000 and len(fa.counts["culling_passes"]) == \
+            (min(layers, fa.counts["layers_used"] + 1) if mode == "cascade" else 1)
+        np.testing.assert_array_equal(ka, kb, err_msg=f"{layers} layers")
+        # the draw order differs: only exact depth ties could resolve differently
+        assert (np.abs(fa.image - fb.image).max(-1) > 1e-6).mean() <= 1e-4

@@ -112,6 +112,7 @@ class Culler:
             bind({"hiz": self.hiz})
         self.first["u_limit_by_input"].value = 0
         self._run(self.first, vao_all, self.source, self.kept[0])
+        self.last_pass = 0
         return 0, cmd
 
     def layer_pass(self, k, vao_kept, prev_depth, prev_id):
@@ -127,6 +128,7 @@ class Culler:
         bind({"prev_depth": prev_depth, "prev_id": prev_id})
         self.later["u_limit_by_input"].value = 1
         self._run(self.later, lambda p: vao_kept(p, src), self.kept[src], self.kept[dst])
+        self.last_pass = k
         return dst, cmd
 
     def _run(self, prog, vao, src, dst):
@@ -143,7 +145,10 @@ class Culler:
         self.ctx.memory_barrier()
 
     def kept_ids(self, k: int) -> np.ndarray:
-        """Indices of the droplets pass k kept (for tests; reads the GPU buffers)."""
+        """Indices of the droplets pass k kept (for tests; reads the GPU buffers). The
+        cascade's lists ping-pong between two buffers: only the last two passes' remain."""
+        if self.later is not None and k < self.last_pass - 1:
+            raise ValueError(f"pass {k}'s list was overwritten by pass {k + 2}")
         with self.ctx:
             return self._kept_ids(k)
 
