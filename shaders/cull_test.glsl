@@ -25,10 +25,8 @@ uniform int u_hiz_levels;
 uniform sampler2D u_prev_depth;
 uniform usampler2D u_prev_id;
 uniform mat4 u_inv_proj;
-uniform ivec2 u_size;
 uniform float u_px_scale;
 uniform float u_small_px;
-uniform vec4 u_frustum;
 uniform int u_limit_by_input;      // 1: the input holds only in_count valid droplets
 
 float footprint_max(sampler2D t, ivec4 r) {

@@ -3,13 +3,11 @@
 // share from a table of the full model's average over its projected disc
 // (shaders/env_table.comp). The environment (scenes/environment.py) depends on elevation
 // only, so that average depends on the view direction's polar angle (x) and on the radius
-// (y, log-spaced bins, when the droplets absorb). The fragment stage then only decides
-// coverage and depth. Included by the vertex stages (the fragment stage reads the result
-// as flat inputs).
-#ifdef SUN_TABLE
-uniform vec3 u_sun_dir;            // (in the fragment stage droplet_shading.glsl declares it)
-#endif
-#include "sun_table.glsl"
+// (y, log-spaced bins, when the droplets absorb). With the local scene (local_env = screen,
+// probe), what it adds over the environment is integrated on a few points of the disc
+// (FLAT_LOCAL, below). The fragment stage then only decides coverage and depth. Included
+// by the vertex stages (the fragment stage reads the result as flat inputs).
+#include "droplet_shading.glsl"
 #ifdef DROPLET_FLAT
 #ifndef PI
 #define PI 3.14159265358979
@@ -33,6 +31,31 @@ void droplet_flat(vec3 C, float R, vec3 eye, out vec3 color, out vec3 transmit) 
     transmit = texture(u_env_table_t, uv).rgb;
 #ifdef SUN_TABLE
     color += sun_table(C, R, eye);
+#endif
+#ifdef FLAT_LOCAL
+    // the local scene's difference from the environment (a control variate: the table has
+    // the environment's exact average, so where the local scene is the environment the
+    // droplet is the table's), on 6 rings (Gauss for the weight 2 mu dmu) x 8 angles: the
+    // difference jumps where refracted rays leave a wall, and 2 x 4 points were 16 % off
+    // a 256-point rule in front of one, 6 x 8 within 2 % (tests/test_shading_lod.py)
+    const float MU[6] = float[](0.0730543287, 0.2307661380, 0.4413284812, 0.6630153097, 0.8519214003, 0.9706835728);
+    const float W[6] = float[](0.0174766036, 0.0879103311, 0.1973223018, 0.2815851076, 0.2710849945, 0.1446206615);
+    vec3 v = normalize(C - eye);
+    vec3 e1 = normalize(cross(abs(v.y) < 0.9 ? vec3(0.0, 1.0, 0.0) : vec3(1.0, 0.0, 0.0), v));
+    vec3 e2 = cross(v, e1);
+    vec3 diff = vec3(0.0);
+    for (int i = 0; i < 6; ++i)
+        for (int j = 0; j < 8; ++j) {
+            float phi = 0.2500000000 * PI * (float(j) + 0.5 * float(i & 1));
+            vec3 P = C + R * (sqrt(1.0 - MU[i] * MU[i]) * (cos(phi) * e1 + sin(phi) * e2)
+                              - MU[i] * v);
+            g_env_only = false;
+            vec3 local = shade_droplet(P, C, R, eye).color;
+            g_env_only = true;
+            diff += 0.1250000000 * W[i] * (local - shade_droplet(P, C, R, eye).color);
+        }
+    g_env_only = false;
+    color = max(color + diff, vec3(0.0));
 #endif
 }
 #endif

@@ -28,10 +28,21 @@ vec3 env(vec3 d) { return texture(u_env, d).rgb; }
 #include "sun_table.glsl"
 #if defined(HAS_ENV) || defined(LOCAL_SCREEN) || defined(LOCAL_PROBE)
 #define HAS_LOCAL_ENV
+#if defined(DROPLET_FLAT) && (defined(LOCAL_SCREEN) || defined(LOCAL_PROBE))
+#define FLAT_LOCAL
+bool g_env_only = false;     // droplet_flat.glsl: the environment alone, for its difference
+#endif
 // What a ray leaving the droplet at origin along d sees: the opaque scene where a screen
 // trace finds it (local_env = screen, probe+screen), else the probe of the local scene
 // (probe, probe+screen), else the environment cubemap (the paper).
 vec3 local_env(vec3 origin, vec3 d) {
+#ifdef FLAT_LOCAL
+#ifdef HAS_ENV
+    if (g_env_only) return env(d);
+#else
+    if (g_env_only) return vec3(0.0);
+#endif
+#endif
 #ifdef LOCAL_SCREEN
     vec3 c;
     if (screen_trace(origin, d, c)) return c;

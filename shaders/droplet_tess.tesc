@@ -16,7 +16,6 @@ patch out vec3 p_flat_transmit;
 uniform float u_px_scale;     // pixels per unit tangent in the output image
 uniform float u_lod_px;       // allowed error, output pixels
 uniform int u_fixed_level;    // > 0: this level for every droplet (no LOD)
-uniform vec4 u_frustum;       // tan half-angles x, y; near, far
 
 void main() {
     vec4 d = v_droplet[0];

@@ -5,8 +5,6 @@
 // (conservative depth).
 #include "camera.glsl"
 #include "cull.glsl"
-uniform vec4 u_frustum;
-uniform ivec2 u_size;                      // render-target pixels
 
 // false: the droplet is outside the view frustum (draw nothing)
 bool impostor_rect(vec4 d, out vec4 b, out float z_ndc) {

@@ -1,6 +1,6 @@
 // The view ray through a point of the render target (window coordinates, pixels).
+#include "camera.glsl"
 uniform mat4 u_inv_view_proj;
-uniform ivec2 u_size;
 
 vec3 pixel_dir(vec2 xy, vec3 eye) {
     vec2 ndc = xy / vec2(u_size) * 2.0 - 1.0;

@@ -12,7 +12,6 @@
 #define SCREEN_STEPS 48
 #endif
 #define SCREEN_THICKNESS 0.25
-uniform vec4 u_frustum;      // tan(fov_x / 2), tan(fov_y / 2), near, far
 
 float view_depth(float window_z) {          // window depth -> view-space z (< 0)
     float z_ndc = 2.0 * window_z - 1.0;

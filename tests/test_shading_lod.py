@@ -11,6 +11,7 @@ from backends.gl.lod import projected_radius_px
 from backends.gl_impostor import GLImpostorBackend
 from backends.gl_tess import GLTessBackend
 from scenes import Camera, Droplets, Environment, Material, Scene, Sun
+from scenes.model import Checker, Plane
 from scenes.generators import HARD_CASES, generate
 from harness.numerics import ref_fresnel
 from tests.gl_helpers import render
@@ -108,37 +109,55 @@ def test_the_transmittance_table_against_a_float64_quadrature():
         np.testing.assert_allclose(tr[k, 0], ref, rtol=2e-3)
 
 
-def test_the_environment_per_pixel_where_it_cannot_be_tabulated():
-    """shade_lod_env = pixel, and the local scene (screen), keep the environment per pixel:
-    no per-droplet shading; the default with the cubemap shades per droplet."""
+def test_pixel_keeps_the_environment_per_pixel():
+    """shade_lod_env = pixel keeps the per-pixel environment (no per-droplet shading); the
+    default shades per droplet, with the cubemap and with the local scene."""
     scene = generate("tire-spray", 500, 4, resolution=(160, 90))
-    on = render(scene, backend=GLImpostorBackend, shade_lod_px=1000)
-    assert "DROPLET_FLAT" in on.extra["defines"]
-    for kw in ({"shade_lod_env": "pixel"}, {"local_env": "screen"}):
-        fr = render(scene, backend=GLImpostorBackend, shade_lod_px=1000, **kw)
-        assert "DROPLET_FLAT" not in fr.extra["defines"], kw
-        assert "SUN_TABLE" in fr.extra["defines"], kw
+    for kw in ({}, {"local_env": "screen"}, {"local_env": "probe"}):
+        on = render(scene, backend=GLImpostorBackend, shade_lod_px=1000, **kw)
+        assert "DROPLET_FLAT" in on.extra["defines"], kw
+    fr = render(scene, backend=GLImpostorBackend, shade_lod_px=1000, shade_lod_env="pixel")
+    assert "DROPLET_FLAT" not in fr.extra["defines"] and "SUN_TABLE" in fr.extra["defines"]
 
 
-def test_droplets_are_split_by_projected_radius_and_the_rest_is_unchanged():
-    scene = generate("tire-spray", 3000, 4, resolution=(320, 180), params={"radius_mm": 8})
-    px = projected_radius_px(scene)
-    thr = float(np.median(px))
-    full = render(scene, backend=GLImpostorBackend)
-    lod = render(scene, backend=GLImpostorBackend, shade_lod_px=thr)
-    small = int((px < thr).sum())
-    assert lod.counts["groups"] == {"sprites": 3000 - small, "sprites-lod": small}
-    assert 1000 < small < 2000
-    assert "SUN_TABLE" in lod.extra["defines"] and "SUN_TABLE" not in full.extra["defines"]
-    # the same pixels are covered (the samples passing the depth test depend on the draw
-    # order, which the split changes); a pixel whose front droplet is above the threshold
-    # is shaded exactly as before
-    assert np.abs(lod.coverage - full.coverage).max() <= 1e-6
-    same = np.abs(lod.image - full.image).max(-1) <= 1e-6
-    assert same.mean() > 0.5
-    # and the droplet region's mean radiance stays within a few per cent
-    m = full.coverage > 0.5
-    np.testing.assert_allclose(lod.image[m].mean(0), full.image[m].mean(0), rtol=0.05)
+def _before_a_wall(center, droplets=True):
+    """A clear droplet (~35 px) in front of a red wall, seen almost orthographically, sky
+    only (no sun)."""
+    cam = Camera(position=(0, 0, 12), target=(0, 0, 0), resolution=(160, 120), fov_y_deg=5)
+    wall = Plane(center=(0, 0, -2), normal=(0, 0, 1), size=(12, 12),
+                 texture=Checker(a=(0.9, 0.05, 0.05), b=(0.9, 0.05, 0.05), cells=(1, 1)))
+    d = Droplets([center], [0.3]) if droplets else Droplets(np.zeros((0, 3)), [])
+    return Scene("wall", cam, d, material=Material(absorption=(0, 0, 0)), occluders=(wall,),
+                 sun=Sun(irradiance=(0, 0, 0)), environment=Environment(type="sky"))
+
+
+@pytest.mark.parametrize("backend", [GLImpostorBackend, GLTessBackend])
+@pytest.mark.parametrize("local, tol", [("cubemap", 0.015), ("probe", 0.025),
+                                        ("screen", 0.09)])
+@pytest.mark.parametrize("center", [(0, 0, 0), (0.3, -0.2, 0.5)])
+def test_the_local_scene_per_droplet_is_the_per_pixel_disc_average(backend, local, tol,
+                                                                   center):
+    """In front of a wall, the per-droplet value (the environment table plus the local
+    scene's difference from it on 6 x 8 points) against the full model per pixel, x4
+    supersampled, averaged over the disc (the wall behind subtracted where the droplet
+    covers part of a pixel). Measured: cubemap 0.5-0.6 %, probe 0.4-1.0 %, screen 1.0 %
+    centred and 6.4 % off-centre, of the brightest channel (the screen trace's hits end
+    where refracted rays leave the screen, a jump the 48 points resolve coarsely); with
+    2 x 4 points the screen case was 16 % off in a wider view."""
+    sc, bare = _before_a_wall(center), _before_a_wall(center, droplets=False)
+    full = render(sc, backend=backend, supersample=4, local_env=local)
+    behind = render(bare, backend=backend, supersample=4, local_env=local).image
+    a = (full.image - (1 - full.coverage[..., None]) * behind).sum((0, 1)) / full.coverage.sum()
+    lod = render(sc, backend=backend, local_env=local,
+                 shade_lod_px=2 * projected_radius_px(sc)[0])
+    inside = lod.coverage > 0.99
+    assert inside.sum() > 2000 and "DROPLET_FLAT" in lod.extra["defines"]
+    b = lod.image[inside]
+    assert np.ptp(b, axis=0).max() <= 1e-5                    # one value per droplet
+    assert np.abs(b[0] - a).max() <= tol * a.max(), (b[0], a)
+    # it sees the red wall (off-centre, the screen trace loses much of it off the screen);
+    # with the cubemap, the sky (red below blue)
+    assert (b[0][0] > 1.2 * b[0][2]) == (local != "cubemap"), b[0]
 
 
 @pytest.mark.parametrize("case", HARD_CASES)

@@ -139,10 +139,11 @@ class GLDropletBackend(Backend):
                                "pixel; 0 = off", float, lo=0, hi=1000),
         "shade_lod_env": Option("table", "with shade_lod_px: the environment's light on a "
                                 "level-of-detail droplet: 'table' (the full model's average "
-                                "over its disc per view direction, baked at prepare, so the "
-                                "droplet is shaded once, in the vertex stage; with local_env "
-                                "= cubemap only, else per pixel) or 'pixel' (per pixel, as "
-                                "the full model)", str, choices=("table", "pixel")),
+                                "over its disc per view direction, baked at prepare, plus "
+                                "what the local scene adds, on 8 points of the disc, so the "
+                                "droplet is shaded once, in the vertex stage) or 'pixel' "
+                                "(per pixel, as the full model)", str,
+                                choices=("table", "pixel")),
         "probe_size": Option(128, "local_env probe: pixels per cube face", int, lo=8, hi=2048),
         "device": Option(-1, "EGL device index; -1 = the driver's default", int, lo=-1, hi=64),
     }
@@ -281,11 +282,10 @@ class GLDropletBackend(Backend):
     def _lod_split(self, specs, scene, settings) -> list[GroupSpec]:
         """Each group split by the shading level of detail: droplets below shade_lod_px
         (projected radius, output pixels) in a copy of the group with the sun table, and
-        shaded once per droplet where the environment's share can be tabulated (only the
-        cubemap, not the local scene, which differs per droplet; and an environment that
-        depends on elevation only)."""
+        shaded once per droplet where the environment's share can be tabulated (an
+        environment that depends on elevation only)."""
         px = settings["shade_lod_px"]
-        flat = (settings["shade_lod_env"] == "table" and settings["local_env"] == "cubemap"
+        flat = (settings["shade_lod_env"] == "table"
                 and scene.environment.type in SYMMETRIC)
         if px <= 0 or not (self.defs["HAS_SUN"] or flat):
             return specs
