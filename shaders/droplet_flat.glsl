@@ -9,9 +9,6 @@
 // by the vertex stages (the fragment stage reads the result as flat inputs).
 #include "droplet_shading.glsl"
 #ifdef DROPLET_FLAT
-#ifndef PI
-#define PI 3.14159265358979
-#endif
 uniform sampler2D u_env_table;     // rgb: colour (environment terms)
 uniform sampler2D u_env_table_t;   // rgb: transmittance (composite = transmit)
 uniform vec2 u_env_table_r;        // log(r_min), (bins - 1) / log(r_max / r_min), 0 for 1 bin
@@ -36,8 +33,8 @@ void droplet_flat(vec3 C, float R, vec3 eye, out vec3 color, out vec3 transmit) 
     // the local scene's difference from the environment (a control variate: the table has
     // the environment's exact average, so where the local scene is the environment the
     // droplet is the table's), on 6 rings (Gauss for the weight 2 mu dmu) x 8 angles: the
-    // difference jumps where refracted rays leave a wall, and 2 x 4 points were 16 % off
-    // a 256-point rule in front of one, 6 x 8 within 2 % (tests/test_shading_lod.py)
+    // difference jumps where refracted rays leave a wall: in front of one, 2 x 4 points were
+    // 14 % off a 256-point rule, 6 x 8 within 1.5 % (tests/test_shading_lod.py)
     const float MU[6] = float[](0.0730543287, 0.2307661380, 0.4413284812, 0.6630153097, 0.8519214003, 0.9706835728);
     const float W[6] = float[](0.0174766036, 0.0879103311, 0.1973223018, 0.2815851076, 0.2710849945, 0.1446206615);
     vec3 v = normalize(C - eye);

@@ -4,9 +4,6 @@
 // fragment. By symmetry that average depends only on the angle between the view direction
 // and the sun's, and on the radius (absorption): one row per radius bin, log-spaced.
 #ifdef SUN_TABLE
-#ifndef PI
-#define PI 3.14159265358979
-#endif
 uniform sampler2D u_sun_table;   // x: angle / pi (texel centres), y: radius bin
 uniform vec2 u_sun_table_r;      // log(r_min), (bins - 1) / log(r_max / r_min), 0 for 1 bin
 uniform int u_sun_table_bins;
