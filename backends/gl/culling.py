@@ -39,6 +39,7 @@ class Culler:
         reads the n droplet records from `source`)."""
         self.ctx, self.mode, self.n, self.size = ctx, mode, n, size
         self.stage, self.source = stage, source
+        self.last_pass = 0                      # the last pass run (kept_ids' check)
         self.opaque_depth = opaque_depth
         occl = mode in ("occlusion", "cascade", "occlusion-hiz")
         first_defs = {"OCCLUSION": occl, "HIZ": mode == "occlusion-hiz",
