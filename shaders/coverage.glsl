@@ -58,9 +58,8 @@ Coverage pixel_coverage(vec2 frag, vec3 C, float R, vec3 eye) {
     float D = length(oc);
     if (D <= R) { cv.area = 1.0; return cv; }             // the eye inside the droplet
     vec3 a = oc / D;
-    vec3 ref = abs(a.y) < 0.9 ? vec3(0.0, 1.0, 0.0) : vec3(1.0, 0.0, 0.0);
-    vec3 e1 = normalize(cross(ref, a));
-    vec3 e2 = cross(a, e1);
+    vec3 e1, e2;
+    basis_around(a, e1, e2);
     float r = R / sqrt((D - R) * (D + R));                 // tan(rho)
     vec3 d0 = pixel_dir(frag, eye);
     if (dot(d0, a) <= 0.0) return cv;

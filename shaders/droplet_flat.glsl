@@ -38,8 +38,8 @@ void droplet_flat(vec3 C, float R, vec3 eye, out vec3 color, out vec3 transmit) 
     const float MU[6] = float[](0.0730543287, 0.2307661380, 0.4413284812, 0.6630153097, 0.8519214003, 0.9706835728);
     const float W[6] = float[](0.0174766036, 0.0879103311, 0.1973223018, 0.2815851076, 0.2710849945, 0.1446206615);
     vec3 v = normalize(C - eye);
-    vec3 e1 = normalize(cross(abs(v.y) < 0.9 ? vec3(0.0, 1.0, 0.0) : vec3(1.0, 0.0, 0.0), v));
-    vec3 e2 = cross(v, e1);
+    vec3 e1, e2;
+    basis_around(v, e1, e2);
     vec3 diff = vec3(0.0);
     for (int i = 0; i < 6; ++i)
         for (int j = 0; j < 8; ++j) {

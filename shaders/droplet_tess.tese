@@ -3,6 +3,7 @@
 // and spans exactly the visible cap (rim at cos(theta) = R/d, the true silhouette).
 #include "camera.glsl"
 #include "lod.glsl"
+#include "optics.glsl"
 layout(quads, equal_spacing, ccw) in;
 patch in vec4 p_droplet;
 patch in uint p_id;
@@ -30,9 +31,7 @@ void main() {
     vec3 to_eye = u_eye - d.xyz;
     float dist = length(to_eye);
     z = to_eye / dist;
-    vec3 ref = abs(z.y) < 0.9 ? vec3(0.0, 1.0, 0.0) : vec3(1.0, 0.0, 0.0);
-    x = normalize(cross(ref, z));
-    y = cross(z, x);
+    basis_around(z, x, y);
     float k = min(d.w / dist, 1.0);
     sin_max = sqrt(max(1.0 - k * k, 0.0));
 #endif

@@ -8,6 +8,7 @@
 // = sqrt(1 - rho^2), weighted by the area element mu dmu: the rim is resolved. A midpoint
 // rule of RINGS x SECTORS points; one work group of 64 threads per texel.
 #include "droplet_shading.glsl"
+#include "group_sum.glsl"
 #ifndef RINGS
 #define RINGS 32
 #endif
@@ -19,8 +20,6 @@ layout(rgba32f, binding = 0) writeonly uniform image2D u_out;
 layout(rgba32f, binding = 1) writeonly uniform image2D u_out_t;
 uniform ivec2 u_texels;          // polar angles, radius bins
 uniform vec2 u_r_range;          // log(r_min), log(r_max)
-shared vec3 part[64];
-shared vec3 part_t[64];
 
 void main() {
     ivec2 id = ivec2(gl_WorkGroupID.xy);
@@ -30,8 +29,8 @@ void main() {
                            : u_r_range.x);
     float pol = PI * (float(id.x) + 0.5) / float(u_texels.x);
     vec3 V = vec3(sin(pol), cos(pol), 0.0);      // view direction (any azimuth: the same)
-    vec3 E1 = normalize(cross(abs(V.y) < 0.9 ? vec3(0, 1, 0) : vec3(1, 0, 0), V));
-    vec3 E2 = cross(V, E1);
+    vec3 E1, E2;
+    basis_around(V, E1, E2);
     vec3 s = vec3(0.0), st = vec3(0.0);
     for (int c = tid; c < RINGS * SECTORS; c += 64) {
         float mu = (float(c % RINGS) + 0.5) / float(RINGS);
@@ -42,19 +41,10 @@ void main() {
         s += mu * d.color;                       // d(rho^2) = 2 mu dmu
         st += mu * d.transmit;
     }
-    part[tid] = s;
-    part_t[tid] = st;
-    barrier();
-    for (int w = 32; w > 0; w >>= 1) {
-        if (tid < w) {
-            part[tid] += part[tid + w];
-            part_t[tid] += part_t[tid + w];
-        }
-        barrier();
-    }
+    vec3 total = group_sum(s, uint(tid)), total_t = group_sum(st, uint(tid));
     if (tid == 0) {
         float n = 0.5 * float(RINGS * SECTORS);   // sum of the weights mu
-        imageStore(u_out, id, vec4(part[0] / n, 1.0));
-        imageStore(u_out_t, id, vec4(part_t[0] / n, 1.0));
+        imageStore(u_out, id, vec4(total / n, 1.0));
+        imageStore(u_out_t, id, vec4(total_t / n, 1.0));
     }
 }

@@ -4,6 +4,12 @@
 #define PI 3.14159265358979
 #endif
 
+// An orthonormal pair (e1, e2) perpendicular to the unit vector a, with e2 = a x e1.
+void basis_around(vec3 a, out vec3 e1, out vec3 e2) {
+    e1 = normalize(cross(abs(a.y) < 0.9 ? vec3(0.0, 1.0, 0.0) : vec3(1.0, 0.0, 0.0), a));
+    e2 = cross(a, e1);
+}
+
 // Unpolarized Fresnel transmittance for light crossing from index 1 into eta (or back, the
 // same value by reciprocity), given the cosine on the outside. Direct form, not 1 - R, which
 // loses every digit at grazing incidence.

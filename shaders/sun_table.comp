@@ -10,6 +10,7 @@
 // contribute most (a glint's peak and its heavy tails) are integrated again on a FINE x FINE
 // midpoint grid, and replace their coarse value. One work group of 64 per texel.
 #include "droplet_shading.glsl"
+#include "group_sum.glsl"
 #ifndef COARSE
 #define COARSE 32
 #endif
@@ -26,23 +27,8 @@ uniform vec2 u_r_range;          // log(r_min), log(r_max)
 uniform int u_bins;
 shared vec3 cell[COARSE * COARSE];     // midpoint value x cell weight
 shared float key[COARSE * COARSE];     // its luminance; -1 once refined
-shared vec3 part[64];
 shared float best_v[64];
 shared int best_i[64];
-
-// The work group's sum of v (every thread gets it). barrier() sits in uniform control flow:
-// every thread of the group calls this.
-vec3 group_sum(vec3 v, uint tid) {
-    part[tid] = v;
-    barrier();
-    for (uint w = 32u; w > 0u; w >>= 1u) {
-        if (tid < w) part[tid] += part[tid + w];
-        barrier();
-    }
-    vec3 total = part[0];
-    barrier();                                   // part is free again
-    return total;
-}
 
 vec3 V, E1, E2;
 float RAD;
