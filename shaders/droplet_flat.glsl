@@ -4,30 +4,54 @@
 // (shaders/env_table.comp). The environment (scenes/environment.py) depends on elevation
 // only, so that average depends on the view direction's polar angle (x) and on the radius
 // (y, log-spaced bins, when the droplets absorb). With the local scene (local_env = screen,
-// probe), what it adds over the environment is integrated on a few points of the disc
-// (FLAT_LOCAL, below). The fragment stage then only decides coverage and depth. Included
-// by the vertex stages (the fragment stage reads the result as flat inputs).
+// probe) or the light between droplets, what it adds over the environment is integrated on
+// a few points of the disc (FLAT_LOCAL, below). The fragment stage then only decides
+// coverage and depth. Included by the vertex stages (the fragment stage reads the result as
+// flat inputs).
 #include "droplet_shading.glsl"
 #ifdef DROPLET_FLAT
-uniform sampler2D u_env_table;     // rgb: colour (environment terms)
-uniform sampler2D u_env_table_t;   // rgb: transmittance (composite = transmit)
-uniform vec2 u_env_table_r;        // log(r_min), (bins - 1) / log(r_max / r_min), 0 for 1 bin
-uniform int u_env_table_bins;
+#ifdef INTERDROPLET
+// The light between droplets per droplet: the fraction of its rays that meet other droplets,
+// 1 - T (T the mean transmittance along the view direction and four directions 35 degrees
+// around it, where most of the light an opaque droplet refracts comes from), sees droplets
+// everywhere: the medium's tables (backends/gl/env_table.py) hold the disc average of such a
+// droplet, lit by their environment terms and by their sun.
+uniform sampler2D u_medium_table;       // rgb: droplets met, their environment terms
+#ifdef HAS_SUN
+uniform sampler2D u_medium_table_sun;   // rgb: droplets met, their sun (unshadowed); its
+                                        // axis is the sun's (symmetric about it)
+#endif
 
-vec2 env_table_coord(vec3 v, float R) {
-    float k = clamp((log(R) - u_env_table_r.x) * u_env_table_r.y, 0.0,
-                    float(u_env_table_bins - 1));
-    return vec2(acos(clamp(v.y, -1.0, 1.0)) / PI, (k + 0.5) / float(u_env_table_bins));
+float medium_transmittance(vec3 C, float R, vec3 v) {
+    vec3 e1, e2;
+    basis_around(v, e1, e2);
+    const float c = 0.8191520443, s = 0.5735764364;        // cos, sin 35 degrees
+    float T = exp(-optical_depth(C, R, C, v));
+    T += exp(-optical_depth(C, R, C, c * v + s * e1));
+    T += exp(-optical_depth(C, R, C, c * v - s * e1));
+    T += exp(-optical_depth(C, R, C, c * v + s * e2));
+    T += exp(-optical_depth(C, R, C, c * v - s * e2));
+    return 0.2 * T;
 }
 
+vec3 medium_flat(vec3 C, float R, vec3 v, vec3 scene_color) {
+    vec3 met = mix(g_medium_S, texture(u_medium_table, env_table_uv(v.y, R)).rgb, g_medium_T);
+    vec3 col = mix(met, scene_color, medium_transmittance(C, R, v));
+#ifdef HAS_SUN
+    // the sun the droplets met send peaks toward the sun (their forward-refracted light):
+    // those rays meet droplets as often as the sun's do, 1 - the sun shadow
+    col += (1.0 - g_sun_shadow) * g_sun_shadow *
+           texture(u_medium_table_sun, env_table_uv(dot(v, u_sun_dir), R)).rgb;
+#endif
+    return col;
+}
+#endif
 // The droplet at C (radius R) seen from eye: the colour it sends and, for the transmit
 // composite, its transmittance, both averaged over its disc.
 void droplet_flat(vec3 C, float R, vec3 eye, out vec3 color, out vec3 transmit) {
-    vec2 uv = env_table_coord(normalize(C - eye), R);
-    color = texture(u_env_table, uv).rgb;
-    transmit = texture(u_env_table_t, uv).rgb;
-#ifdef SUN_TABLE
-    color += sun_table(C, R, eye);
+    env_table(normalize(C - eye), R, color, transmit);
+#ifdef INTERDROPLET
+    medium_at(C);
 #endif
 #ifdef FLAT_LOCAL
     // the local scene's difference from the environment (a control variate: the table has
@@ -53,6 +77,12 @@ void droplet_flat(vec3 C, float R, vec3 eye, out vec3 color, out vec3 transmit) 
         }
     g_env_only = false;
     color = max(color + diff, vec3(0.0));
+#endif
+#ifdef INTERDROPLET
+    color = medium_flat(C, R, normalize(C - eye), color);
+#endif
+#ifdef SUN_TABLE
+    color += SUN_SHADOW * sun_table(C, R, eye);
 #endif
 }
 #endif

@@ -3,14 +3,20 @@
 // weights of Table 1, Bouguer absorption, cubemap reflection / refraction.
 // Switches (compiled in only when the scene needs them): HAS_SUN, HAS_DIFFUSE,
 // HAS_ABSORPTION, HAS_ENV, COMPOSITE_OPAQUE, PATHS_FIRST, LOCAL_SCREEN, LOCAL_PROBE, and
-// SUN_TABLE (the shading level of detail: the sun terms from sun_table.glsl).
+// SUN_TABLE (the shading level of detail: the sun terms from sun_table.glsl), INTERDROPLET
+// (light between droplets, interdroplet.glsl).
 #include "optics.glsl"
 #include "entry_solver.glsl"
 
 uniform float u_ior;
 uniform float u_rough;
-#ifdef HAS_SUN
+#if defined(MEDIUM_BAKE) && MEDIUM_BAKE == 2
+#define NEIGHBOUR_SUN        // the medium's bake of the sun that droplets met send
+#endif
+#if defined(HAS_SUN) || defined(NEIGHBOUR_SUN)
 uniform vec3 u_sun_dir;      // direction the light travels
+#endif
+#ifdef HAS_SUN
 uniform vec3 u_sun_E;        // irradiance
 #endif
 #ifdef HAS_DIFFUSE
@@ -26,7 +32,9 @@ vec3 env(vec3 d) { return texture(u_env, d).rgb; }
 #include "screen_trace.glsl"
 #include "probe.glsl"
 #include "sun_table.glsl"
-#if defined(HAS_ENV) || defined(LOCAL_SCREEN) || defined(LOCAL_PROBE)
+#include "env_table.glsl"
+#include "interdroplet.glsl"
+#if defined(HAS_ENV) || defined(LOCAL_SCREEN) || defined(LOCAL_PROBE) || defined(INTERDROPLET)
 #define HAS_LOCAL_ENV
 #if defined(DROPLET_FLAT) && (defined(LOCAL_SCREEN) || defined(LOCAL_PROBE))
 #define FLAT_LOCAL
@@ -35,14 +43,7 @@ bool g_env_only = false;     // droplet_flat.glsl: the environment alone, for it
 // What a ray leaving the droplet at origin along d sees: the opaque scene where a screen
 // trace finds it (local_env = screen, probe+screen), else the probe of the local scene
 // (probe, probe+screen), else the environment cubemap (the paper).
-vec3 local_env(vec3 origin, vec3 d) {
-#ifdef FLAT_LOCAL
-#ifdef HAS_ENV
-    if (g_env_only) return env(d);
-#else
-    if (g_env_only) return vec3(0.0);
-#endif
-#endif
+vec3 scene_seen(vec3 origin, vec3 d) {
 #ifdef LOCAL_SCREEN
     vec3 c;
     if (screen_trace(origin, d, c)) return c;
@@ -53,6 +54,33 @@ vec3 local_env(vec3 origin, vec3 d) {
     return env(d);
 #else
     return vec3(0.0);
+#endif
+}
+
+// The same through the other droplets (interdroplet.glsl); C, R: the droplet the ray leaves.
+vec3 local_env(vec3 C, float R, vec3 origin, vec3 d) {
+#ifdef MEDIUM_BAKE
+    // the medium's tables (backends/gl/env_table.py): every ray meets a droplet, which sends
+    // its environment terms (1) or the sun (2)
+    vec3 c, t;
+    env_table(d, R, c, t);
+#ifdef NEIGHBOUR_SUN
+    return sun_table(origin, R, origin - d);
+#else
+    return c + t * scene_seen(origin, d);
+#endif
+#endif
+#ifdef FLAT_LOCAL
+#ifdef HAS_ENV
+    if (g_env_only) return env(d);
+#else
+    if (g_env_only) return vec3(0.0);
+#endif
+#endif
+#ifdef MEDIUM_PER_RAY
+    return between_droplets(C, R, origin, d, scene_seen(origin, d));
+#else
+    return scene_seen(origin, d);
 #endif
 }
 #endif
@@ -73,7 +101,7 @@ vec3 sun_lobe(vec3 m, vec3 l, vec3 o, float kd, float ks) {
 #ifdef HAS_DIFFUSE
     spec += u_diffuse / PI * max(dot(m, l), 0.0) * kd;
 #endif
-    return u_sun_E * spec;
+    return SUN_SHADOW * u_sun_E * spec;
 }
 
 // Light leaving a surface (normal m) along D is shaded as a reflection of a virtual light at
@@ -119,8 +147,11 @@ DropletShade shade_droplet(vec3 P, vec3 C, float R, vec3 eye) {
     float eta = u_ior;
     float Tv = fresnel_T(-dot(v, nf), eta);
     vec3 col = vec3(0.0);
+#ifdef MEDIUM_PER_RAY
+    medium_at(C);
+#endif
 #ifdef HAS_LOCAL_ENV
-    col += fresnel_R(-dot(v, nf), eta) * local_env(P, reflect(v, nf));
+    col += fresnel_R(-dot(v, nf), eta) * local_env(C, R, P, reflect(v, nf));
 #endif
     // view ray inside, to the exact back point of the sphere (no cancellation: b < 0)
     vec3 t = refract_in(v, nf, eta);
@@ -131,7 +162,7 @@ DropletShade shade_droplet(vec3 P, vec3 C, float R, vec3 eye) {
     vec3 nb = normalize(B - C);
     vec3 a_view = absorb(chord);
 #ifdef SUN_TABLE
-    col += sun_table(C, R, eye);                 // the sun terms' footprint average
+    col += SUN_SHADOW * sun_table(C, R, eye);    // the sun terms' footprint average
 #elif defined(HAS_SUN)
     vec3 L = u_sun_dir;
     vec3 back = vec3(0.0);
@@ -163,7 +194,7 @@ DropletShade shade_droplet(vec3 P, vec3 C, float R, vec3 eye) {
     o.transmit = Tv * Tv * a_view;               // exit transmittance equals entry (symmetry)
 #ifdef COMPOSITE_OPAQUE
 #ifdef HAS_LOCAL_ENV
-    col += o.transmit * local_env(B, refract_out(t, nb, eta));
+    col += o.transmit * local_env(C, R, B, refract_out(t, nb, eta));
 #endif
     o.transmit = vec3(0.0);
 #endif

@@ -3,7 +3,8 @@
 // projected disc (shaders/sun_table.comp), instead of solving each refracted sun path per
 // fragment. By symmetry that average depends only on the angle between the view direction
 // and the sun's, and on the radius (absorption): one row per radius bin, log-spaced.
-#ifdef SUN_TABLE
+// Also read by the light between droplets (interdroplet.glsl): a droplet met along a ray.
+#if defined(SUN_TABLE) || (defined(INTERDROPLET) && defined(HAS_SUN)) || defined(NEIGHBOUR_SUN)
 uniform sampler2D u_sun_table;   // x: angle / pi (texel centres), y: radius bin
 uniform vec2 u_sun_table_r;      // log(r_min), (bins - 1) / log(r_max / r_min), 0 for 1 bin
 uniform int u_sun_table_bins;

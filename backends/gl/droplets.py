@@ -26,6 +26,7 @@ from . import (OpaqueScene, Timer, bind, camera_uniforms, compute, create_contex
 from .culling import FORMAT, MODES, STAGES, Culler, droplet_records
 from .env_table import SYMMETRIC, EnvTable
 from .lod import projected_radius_px
+from .medium import Medium
 from .probe import Probe
 from .sun_table import SunTable
 
@@ -144,6 +145,12 @@ class GLDropletBackend(Backend):
                                 "droplet is shaded once, in the vertex stage) or 'pixel' "
                                 "(per pixel, as the full model)", str,
                                 choices=("table", "pixel")),
+        "interdroplet": Option("none", "light between droplets: 'none' (a droplet sees only "
+                               "the scene, the paper) or 'medium' (rays leaving a droplet "
+                               "pass through the other droplets as a medium of their "
+                               "cross-sections on a grid, and see the droplets they meet; the "
+                               "sun reaching a droplet is dimmed by those toward it)", str,
+                               choices=("none", "medium")),
         "probe_size": Option(128, "local_env probe: pixels per cube face", int, lo=8, hi=2048),
         "device": Option(-1, "EGL device index; -1 = the driver's default", int, lo=-1, hi=64),
     }
@@ -208,12 +215,15 @@ class GLDropletBackend(Backend):
                      "LOCAL_SCREEN": "screen" in settings["local_env"],
                      "LOCAL_PROBE": "probe" in settings["local_env"],
                      "ADAPTIVE_PEEL": settings["peel_epsilon"] > 0,
+                     "INTERDROPLET": settings["interdroplet"] == "medium",
                      # the droplet index per texel is read only by the cascade
                      "WRITE_ID": settings["culling"] == "cascade",
                      "SHADE_GRID": ({1: None, 4: 2, 9: 3}[settings["shade_samples"]]
                                     if settings["coverage"] == "analytic" else None),
                      **self.defines(settings)}
         specs = self._lod_split(self.groups(scene, settings), scene, settings)
+        self.medium = (Medium(ctx, scene.droplets.centers, scene.droplets.radii)
+                       if self.defs["INTERDROPLET"] and scene.count else None)
         self.uni = {**camera_uniforms(scene), "u_frustum": frustum_uniform(scene),
                     "u_ior": m.ior, "u_rough": m.roughness,
                     "u_sun_dir": tuple(np.asarray(sun.direction) / np.linalg.norm(sun.direction)),
@@ -221,10 +231,16 @@ class GLDropletBackend(Backend):
                     "u_chi": m.absorption, "u_size": self.size,
                     "u_inv_view_proj": inv_view_proj(scene),
                     **(self.probe.uniforms() if self.probe is not None else {}),
+                    **(self.medium.uniforms if self.medium is not None else {}),
                     **self._peel_uniforms(settings),
                     **self.uniforms(scene, settings)}
         self.sun_table = self._table(SunTable, "SUN_TABLE", specs, scene)
         self.env_table = self._table(EnvTable, "DROPLET_FLAT", specs, scene)
+        self.medium_tables = self._medium_tables(specs, scene)
+        if self.medium is not None:
+            bind({"env_table": self.env_table.color, "env_table_t": self.env_table.transmit})
+            self.medium.bake_light(ctx, self.defs, {**self.uni, **self.env_table.uniforms},
+                                   scene.droplets.radii)
         d = scene.droplets
         self.groups_ = []
         # run.json's defines: the shared ones and every group's own (SUN_TABLE, ...)
@@ -258,8 +274,15 @@ class GLDropletBackend(Backend):
 
     def _table(self, cls, define, specs, scene):
         """The level of detail's table `cls` over the droplets of the groups with `define`
-        (None if there are none); those groups get its uniforms."""
-        on = [sp for sp in specs if sp.defines.get(define) and len(sp.ids)]
+        (None if there are none); those groups get its uniforms. The light between droplets
+        reads both tables (what a droplet met looks like) in every group."""
+        if self.defs["INTERDROPLET"] and (cls is EnvTable or self.defs["HAS_SUN"]):
+            if scene.environment.type not in SYMMETRIC:
+                raise ValueError(f"interdroplet = medium needs an environment that depends "
+                                 f"on elevation only ({', '.join(SYMMETRIC)})")
+            on = [sp for sp in specs if len(sp.ids)]
+        else:
+            on = [sp for sp in specs if sp.defines.get(define) and len(sp.ids)]
         if not on:
             return None
         if self.opaque.env_tex is not None:
@@ -269,6 +292,22 @@ class GLDropletBackend(Backend):
         for sp in on:
             sp.uniforms.update(table.uniforms)
         return table
+
+    def _medium_tables(self, specs, scene) -> dict:
+        """The light between droplets' tables for the droplets shaded once (texture name ->
+        texture), baked from the environment and sun tables."""
+        flat = [sp for sp in specs if sp.defines.get("DROPLET_FLAT") and len(sp.ids)]
+        if self.medium is None or not flat:
+            return {}
+        uni = {**self.uni, **self.env_table.uniforms,
+               **(self.sun_table.uniforms if self.sun_table is not None else {})}
+        bind({"env_table": self.env_table.color, "env_table_t": self.env_table.transmit,
+              **({"sun_table": self.sun_table.texture} if self.sun_table is not None else {})})
+        radii = scene.droplets.radii
+        out = {"medium_table": EnvTable(self.ctx, self.defs, uni, radii, medium=1).color}
+        if self.defs["HAS_SUN"]:
+            out["medium_table_sun"] = EnvTable(self.ctx, self.defs, uni, radii, medium=2).color
+        return out
 
     def _peel_uniforms(self, settings) -> dict:
         """Adaptive peeling's transmittance threshold: epsilon over the brightest radiance
@@ -490,6 +529,9 @@ class GLDropletBackend(Backend):
             bind({"sun_table": self.sun_table.texture})
         if self.env_table is not None:
             bind({"env_table": self.env_table.color, "env_table_t": self.env_table.transmit})
+        if self.medium is not None:
+            bind({"medium": self.medium.texture, "medium_light": self.medium.light,
+                  "medium_sun": self.medium.sun, **self.medium_tables})
         if k > 0:
             bind({"prev_depth": self.layers[(k - 1) % 2].depth})
         self._bind_peeled(k, acc)

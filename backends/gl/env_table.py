@@ -18,13 +18,24 @@ SYMMETRIC = ("sky", "none")    # environment types that depend on elevation only
 
 class EnvTable:
     def __init__(self, ctx, defines: dict, uniforms: dict, radii, polar=POLAR, bins=MAX_BINS,
-                 sizes: dict | None = None):
-        """sizes: the bake's RINGS / SECTORS (shaders/env_table.comp), to measure it."""
+                 sizes: dict | None = None, medium: int = 0):
+        """sizes: the bake's RINGS / SECTORS (shaders/env_table.comp), to measure it.
+        medium 1 / 2: the light between droplets' tables instead (shaders/droplet_flat.glsl):
+        a droplet each of whose rays meets another droplet, which sends its environment
+        terms (1, read from the environment table, bound) or its sun (2, from the sun
+        table, bound; symmetric about the sun's axis, so baked with the sun along +y and
+        read by the view's angle from the sun); `uniforms` then has those tables'
+        uniforms."""
         lo, hi, self.bins, r_uniform = radius_bins(radii, defines, bins)
         env_only = {k: v for k, v in defines.items()
                     if k in ("HAS_ENV", "HAS_ABSORPTION", "COMPOSITE_OPAQUE")}
+        if medium:
+            env_only.update(INTERDROPLET=True, MEDIUM_BAKE=medium)
         prog = compute(ctx, "env_table.comp", {**env_only, **(sizes or {})})
+        tables = {k: v for k, v in uniforms.items() if k.startswith(("u_env_table_",
+                                                                     "u_sun_table_"))}
         for k, v in {"u_env": UNIT["env"], "u_ior": uniforms["u_ior"], "u_chi": uniforms["u_chi"],
+                     "u_sun_dir": (0.0, 1.0, 0.0), **tables,
                      "u_texels": (polar, self.bins), "u_r_range": (lo, hi)}.items():
             if prog.get(k, None) is not None:     # optimised out when the scene lacks it
                 prog[k].value = v
