@@ -14,6 +14,7 @@ DIR = Path(__file__).parent / "data" / "golden"
 # changes the pipeline's path (culling modes, peeling, supersampling, LOD variants), and the GT
 CASES = {
     "tess-tire": ("gl-tess", "tire-spray", 20000, (96, 54), {}),
+    "impostor-tire-paper": ("gl-impostor", "tire-spray", 20000, (96, 54), {"shade_lod_px": 0}),
     "tess-cascade-transmit": ("gl-tess", "tire-spray", 20000, (96, 54),
                               {"culling": "cascade", "composite": "transmit",
                                "peel_layers": 4}),

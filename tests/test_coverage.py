@@ -101,14 +101,16 @@ def test_more_shading_samples_approach_the_supersampled_pixel(backend):
     """A droplet of 1.5 px: its pixels' colour with 4 and 9 shading points of the covered
     part is closer to raster supersampling x8 (64 samples a pixel) than with the centroid.
     Without the sun: its glint is narrower than any of these rules resolve (one of 4 points
-    caught it once here and put 2.7 in a pixel whose 64-sample mean is 0.26)."""
+    caught it once here and put 2.7 in a pixel whose 64-sample mean is 0.26). Per pixel
+    (shade_lod_px=0): the level of detail shades such a droplet once."""
     import dataclasses as dc
     from scenes import Sun
     scene = dc.replace(_droplet(1.5, (0.2, 0.1)), sun=Sun(irradiance=(0.0, 0.0, 0.0)))
     ref = render(scene, backend=GLImpostorBackend, supersample=8).image   # the exact disc
     err = {}
     for n in (1, 4, 9):
-        img = render(scene, backend=backend, coverage="analytic", shade_samples=n).image
+        img = render(scene, backend=backend, coverage="analytic", shade_samples=n,
+                     shade_lod_px=0).image
         err[n] = float(np.abs(img - ref).sum())
     assert err[9] < err[1] and err[4] < err[1], err
 

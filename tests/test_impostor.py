@@ -45,7 +45,7 @@ def test_sprites_draw_what_quads_draw_and_large_droplets_fall_back_to_quads():
                   material=spray.material)
     for scene, groups in ((spray, {"sprites": 3000}), (big, {"quads": 1}),
                           (mixed, {"sprites": 3000, "quads": 1})):
-        kw = dict(composite="transmit", peel_layers=3)
+        kw = dict(composite="transmit", peel_layers=3, shade_lod_px=0)   # one program a kind
         sprite = render(scene, backend=GLImpostorBackend, impostor="sprite", **kw)
         quad = render(scene, backend=GLImpostorBackend, impostor="quad", **kw)
         assert sprite.counts["groups"] == groups

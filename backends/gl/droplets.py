@@ -133,11 +133,14 @@ class GLDropletBackend(Backend):
                             "opaque scene as a cube map from the droplets' centroid, rendered "
                             "each frame, parallax-corrected) or 'probe+screen'", str,
                             choices=("cubemap", "screen", "probe", "probe+screen")),
-        "shade_lod_px": Option(0.0, "shading level of detail: droplets whose projected radius "
+        # chosen by measurement: at tire spray 10^4 (640x360) 2 px is the fastest setting on
+        # the speed-against-error front and beats the paper's full model (0) on both
+        # (docs/measurements/gl-defaults-tire-spray-1e4-640x360.md); 0 is the paper's
+        "shade_lod_px": Option(2.0, "shading level of detail: droplets whose projected radius "
                                "is below this many output pixels take the sun's light from a "
                                "table of the full model's average over their disc (baked at "
                                "prepare) instead of solving every refracted sun path per "
-                               "pixel; 0 = off", float, lo=0, hi=1000),
+                               "pixel; 0 = off (the paper)", float, lo=0, hi=1000),
         "shade_lod_env": Option("table", "with shade_lod_px: the environment's light on a "
                                 "level-of-detail droplet: 'table' (the full model's average "
                                 "over its disc per view direction, baked at prepare, plus "

@@ -93,7 +93,8 @@ def test_gl(benchmark, backend, scene_name, size, culling):
 
 @pytest.mark.gl
 @pytest.mark.parametrize("variant", [
-    pytest.param({"impostor": "quad"}, id="quad"), pytest.param({}, id="sprite"),
+    pytest.param({"impostor": "quad", "shade_lod_px": 0}, id="quad"),
+    pytest.param({"shade_lod_px": 0}, id="sprite"), pytest.param({}, id="sprite-defaults"),
     pytest.param({"shade_lod_px": 4, "shade_lod_env": "pixel"}, id="sprite-lod4-envpixel"),
     pytest.param({"shade_lod_px": 4}, id="sprite-lod4"),
     pytest.param({"shade_lod_px": 4, "culling": "cascade"}, id="sprite-lod4-cascade"),
@@ -102,15 +103,16 @@ def test_gl(benchmark, backend, scene_name, size, culling):
 @pytest.mark.parametrize("size", SIZES)
 def test_impostor_speed(benchmark, size, variant):
     """#17's configurations at 1280x720 on tire spray, the default composite: the geometry
-    shader against the point sprite, and the shading level of detail (the environment per
-    pixel, or per droplet from its table: the default)."""
+    shader against the point sprite (the paper's full model, shade_lod_px=0), the defaults,
+    and the shading level of detail (the environment per pixel, or per droplet from its
+    table: the default)."""
     scene = generate("tire-spray", size, 0, resolution=(1280, 720))
     _bench(benchmark, "gl-impostor", scene, variant)
 
 
 @pytest.mark.gl
 @pytest.mark.parametrize("variant", [
-    pytest.param({}, id="full"),
+    pytest.param({"shade_lod_px": 0}, id="full"), pytest.param({}, id="defaults"),
     pytest.param({"shade_lod_px": 4, "shade_lod_env": "pixel"}, id="lod4-envpixel"),
     pytest.param({"shade_lod_px": 4}, id="lod4"),
     pytest.param({"shade_lod_px": 4, "culling": "cascade"}, id="lod4-cascade"),
