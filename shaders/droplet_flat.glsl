@@ -4,9 +4,9 @@
 // (shaders/env_table.comp). The environment (scenes/environment.py) depends on elevation
 // only, so that average depends on the view direction's polar angle (x) and on the radius
 // (y, log-spaced bins, when the droplets absorb). With the local scene (local_env = screen,
-// probe) or the light between droplets, what it adds over the environment is integrated on
-// a few points of the disc (FLAT_LOCAL, below). The fragment stage then only decides
-// coverage and depth. Included by the vertex stages (the fragment stage reads the result as
+// probe), what it adds over the environment is integrated on a few points of the disc
+// (FLAT_LOCAL, below); the light between droplets mixes in what droplets met send
+// (medium_flat). The fragment stage then only decides coverage and depth. Included by the vertex stages (the fragment stage reads the result as
 // flat inputs).
 #include "droplet_shading.glsl"
 #ifdef DROPLET_FLAT
@@ -59,8 +59,6 @@ void droplet_flat(vec3 C, float R, vec3 eye, out vec3 color, out vec3 transmit) 
     // droplet is the table's), on 6 rings (Gauss for the weight 2 mu dmu) x 8 angles: the
     // difference jumps where refracted rays leave a wall: in front of one, 2 x 4 points were
     // 14 % off a 256-point rule, 6 x 8 within 1.5 % (tests/test_shading_lod.py)
-    const float MU[6] = float[](0.0730543287, 0.2307661380, 0.4413284812, 0.6630153097, 0.8519214003, 0.9706835728);
-    const float W[6] = float[](0.0174766036, 0.0879103311, 0.1973223018, 0.2815851076, 0.2710849945, 0.1446206615);
     vec3 v = normalize(C - eye);
     vec3 e1, e2;
     basis_around(v, e1, e2);
@@ -68,12 +66,12 @@ void droplet_flat(vec3 C, float R, vec3 eye, out vec3 color, out vec3 transmit) 
     for (int i = 0; i < 6; ++i)
         for (int j = 0; j < 8; ++j) {
             float phi = 0.2500000000 * PI * (float(j) + 0.5 * float(i & 1));
-            vec3 P = C + R * (sqrt(1.0 - MU[i] * MU[i]) * (cos(phi) * e1 + sin(phi) * e2)
-                              - MU[i] * v);
+            vec3 P = C + R * (sqrt(1.0 - DISC_MU[i] * DISC_MU[i]) * (cos(phi) * e1 + sin(phi) * e2)
+                              - DISC_MU[i] * v);
             g_env_only = false;
             vec3 local = shade_droplet(P, C, R, eye).color;
             g_env_only = true;
-            diff += 0.1250000000 * W[i] * (local - shade_droplet(P, C, R, eye).color);
+            diff += 0.1250000000 * DISC_W[i] * (local - shade_droplet(P, C, R, eye).color);
         }
     g_env_only = false;
     color = max(color + diff, vec3(0.0));

@@ -1,12 +1,12 @@
 // Light between droplets (interdroplet = medium): the other droplets taken as a medium of
 // their cross-sections, sigma = sum of pi r^2 per volume on a grid of cubic cells over the
-// droplets' box (backends/gl/medium.py; droplets larger than half a cell are left out: they
-// are not a medium). A ray leaving a droplet meets another with probability 1 - T,
+// droplets' box (backends/gl/medium.py; droplets larger than a quarter cell are left out:
+// they are not a medium). A ray leaving a droplet meets another with probability 1 - T,
 // T = exp(-integral of sigma ds), the droplet's own share taken out of its cell; where it
-// does, it sees that droplet's disc average seen along the ray (the environment table, and
-// the sun table dimmed by this droplet's sun shadow). First order: the droplet met is lit by
-// the environment and the sun, not by further droplets. The sun reaching a droplet is dimmed
-// by the optical depth toward it (a droplet refracts the sun's beam away).
+// does, it sees that droplet's disc average along the ray (the environment table), lit
+// partly by the cloud's own light (medium_source), and the sun it forwards (the sun table,
+// dimmed by this droplet's sun shadow). The sun reaching a droplet is dimmed by the optical
+// depth toward it (a droplet refracts the sun's beam away).
 #if defined(INTERDROPLET) && !defined(MEDIUM_BAKE)
 uniform sampler3D u_medium;      // sigma
 uniform vec3 u_medium_lo;        // the grid's box
@@ -47,19 +47,17 @@ float optical_depth(vec3 C, float R, vec3 o, vec3 d) {
     return tau;
 }
 
-
 // What a droplet of radius R passes on of the light that reaches it: 1 - what it absorbs on
 // the way through (the Fresnel-transmitted part, Gauss for the disc's 2 mu dmu). The
 // shading model's R + T^2 would also lose the internally reflected light, which the cloud
 // passes on too.
 vec3 droplet_albedo(float R) {
 #ifdef HAS_ABSORPTION
-    const float MU[6] = float[](0.0730543287, 0.2307661380, 0.4413284812, 0.6630153097, 0.8519214003, 0.9706835728);
-    const float W[6] = float[](0.0174766036, 0.0879103311, 0.1973223018, 0.2815851076, 0.2710849945, 0.1446206615);
     vec3 lost = vec3(0.0);
     for (int i = 0; i < 6; ++i) {
-        float st = sqrt(1.0 - MU[i] * MU[i]) / u_ior;
-        lost += W[i] * fresnel_T(MU[i], u_ior) * (1.0 - exp(-u_chi * 2.0 * R * sqrt(1.0 - st * st)));
+        float st = sqrt(1.0 - DISC_MU[i] * DISC_MU[i]) / u_ior;    // sin of the inside angle
+        lost += DISC_W[i] * fresnel_T(DISC_MU[i], u_ior) *
+                (1.0 - exp(-u_chi * 2.0 * R * sqrt(1.0 - st * st)));
     }
     return 1.0 - lost;
 #else

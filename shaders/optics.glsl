@@ -4,6 +4,13 @@
 #define PI 3.14159265358979
 #endif
 
+// Gauss rule over a droplet's projected disc in mu = cos(incidence), weight 2 mu dmu on (0, 1)
+// (the area element d(rho^2)): 6 nodes, the weights sum to 1
+const float DISC_MU[6] = float[](0.0730543287, 0.2307661380, 0.4413284812, 0.6630153097,
+                                 0.8519214003, 0.9706835728);
+const float DISC_W[6] = float[](0.0174766036, 0.0879103311, 0.1973223018, 0.2815851076,
+                                0.2710849945, 0.1446206615);
+
 // An orthonormal pair (e1, e2) perpendicular to the unit vector a, with e2 = a x e1.
 void basis_around(vec3 a, out vec3 e1, out vec3 e2) {
     e1 = normalize(cross(abs(a.y) < 0.9 ? vec3(0.0, 1.0, 0.0) : vec3(1.0, 0.0, 0.0), a));

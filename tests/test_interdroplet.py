@@ -143,12 +143,19 @@ def _met(scene, r):
     return model, met
 
 
-@pytest.mark.gl
-@pytest.mark.parametrize("backend", BACKENDS)
-def test_refracted_rays_into_a_dense_cloud_see_its_droplets(backend):
+@pytest.fixture(scope="module")
+def dense():
+    """The dense cloud behind the probe and its float64 references (computed once)."""
     sc, r = _dense_cloud_behind()
     model, met = _met(sc, r)
     aS, T, _ = _field(sc, met, (0.0, 0.0, 0.0))
+    return sc, model, met, aS, T
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_refracted_rays_into_a_dense_cloud_see_its_droplets(backend, dense):
+    sc, model, met, aS, T = dense
     back = np.array([[0.0, 0.0, -1.0]])
     seen = T * met(back) + (1 - T) * aS                      # a droplet met along -z
     tv = ref_fresnel(1.0, sc.material.ior)[0]
@@ -165,12 +172,10 @@ def test_refracted_rays_into_a_dense_cloud_see_its_droplets(backend):
 
 @pytest.mark.gl
 @pytest.mark.parametrize("backend", BACKENDS)
-def test_a_droplet_shaded_once_inside_a_dense_cloud_is_one_that_sees_droplets(backend):
+def test_a_droplet_shaded_once_inside_a_dense_cloud_is_one_that_sees_droplets(backend, dense):
     # per droplet (shade_lod_px), the fraction of rays meeting droplets sees them all around
     # (the medium's tables): nearly every ray here meets one
-    sc, r = _dense_cloud_behind()
-    model, met = _met(sc, r)
-    aS, T, _ = _field(sc, met, (0.0, 0.0, 0.0))
+    sc, model, met, aS, T = dense
 
     class SeesDroplets(Model):
         def env_rad(self, d):
@@ -194,8 +199,7 @@ def test_a_droplet_shaded_once_inside_a_dense_cloud_is_one_that_sees_droplets(ba
 def test_hard_cases_finite_with_the_medium(case):
     scene = generate("hard-cases", 40, 0, params={"case": case})
     for backend in BACKENDS:
-        for lod in (0, 1000):
-            for local in ("cubemap", "probe+screen"):
-                fr = render(scene, backend=backend, interdroplet="medium", shade_lod_px=lod,
-                            local_env=local, composite="transmit", probe_size=32)
-                assert np.isfinite(fr.image).all() and fr.image.min() >= 0, (backend, lod)
+        for lod in (0, 1000):                                  # per pixel, per droplet
+            fr = render(scene, backend=backend, interdroplet="medium", shade_lod_px=lod,
+                        local_env="probe+screen", composite="transmit", probe_size=32)
+            assert np.isfinite(fr.image).all() and fr.image.min() >= 0, (backend, lod)

@@ -241,8 +241,7 @@ class GLDropletBackend(Backend):
         self.env_table = self._table(EnvTable, "DROPLET_FLAT", specs, scene)
         self.medium_tables = self._medium_tables(specs, scene)
         if self.medium is not None:
-            bind({"env_table": self.env_table.color, "env_table_t": self.env_table.transmit})
-            self.medium.bake_light(ctx, self.defs, {**self.uni, **self.env_table.uniforms},
+            self.medium.bake_light(ctx, self.defs, self.uni, self.env_table,
                                    scene.droplets.radii)
         d = scene.droplets
         self.groups_ = []

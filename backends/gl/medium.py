@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import bind, compute, set_uniforms
+
 MIN_CELLS, MAX_CELLS = 8, 64     # cells along the box's longest side
 # droplets up to this radius, in cells, are in the medium; a field at a cell centre counts the
 # droplets of its cell, so one of this radius dims its own light by up to pi/32 in depth
@@ -43,25 +45,26 @@ class Medium:
         self.texture = ctx.texture3d((nx, ny, nz), 1, self.sigma.tobytes(), dtype="f4")
         self.uniforms = {"u_medium_lo": tuple(lo), "u_medium_h": h, "u_medium_rmax": r_max}
 
-    def bake_light(self, ctx, defines: dict, uniforms: dict, radii) -> None:
+    def bake_light(self, ctx, defines: dict, uniforms: dict, env_table, radii) -> None:
         """The fields each droplet reads (shaders/medium_light.comp): the cloud's light and
-        the mean transmittance, and the sun's transmittance, per cell. Needs the
-        environment table bound; `uniforms` has its uniforms."""
-        from . import bind, compute, set_uniforms
+        the mean transmittance, and the sun's transmittance, per cell, from the environment
+        table (gl/env_table.py)."""
         keep = ("HAS_ENV", "HAS_ABSORPTION", "COMPOSITE_OPAQUE", "HAS_SUN")
         prog = compute(ctx, "medium_light.comp",
                        {**{k: v for k, v in defines.items() if k in keep},
                         "INTERDROPLET": True, "MEDIUM_FIELD_BAKE": True})
-        small = np.asarray(radii)[np.asarray(radii) <= self.uniforms["u_medium_rmax"]]
-        set_uniforms(prog, {k: v for k, v in {**uniforms, **self.uniforms,
-                                              "u_radius": float(np.median(small))
-                                              if len(small) else 1e-3}.items()
-                            if prog.get(k, None) is not None})
+        r = np.asarray(radii, np.float64)
+        small = r[r <= self.uniforms["u_medium_rmax"]]
+        values = {**uniforms, **env_table.uniforms, **self.uniforms,
+                  "u_radius": float(np.median(small if len(small) else r))}
+        set_uniforms(prog, {k: v for k, v in values.items() if prog.get(k, None) is not None})
         nz, ny, nx = self.sigma.shape
-        light, sun = ctx.buffer(reserve=16 * self.sigma.size), ctx.buffer(reserve=4 * self.sigma.size)
+        light = ctx.buffer(reserve=16 * self.sigma.size)
+        sun = ctx.buffer(reserve=4 * self.sigma.size)
         light.bind_to_storage_buffer(0)
         sun.bind_to_storage_buffer(1)
-        bind({"medium": self.texture})
+        bind({"medium": self.texture, "env_table": env_table.color,
+              "env_table_t": env_table.transmit})
         prog.run(-(-nx // 4), -(-ny // 4), -(-nz // 4))
         ctx.memory_barrier()
         self.light = ctx.texture3d((nx, ny, nz), 4, dtype="f4")
