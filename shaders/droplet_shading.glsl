@@ -62,11 +62,11 @@ vec3 local_env(vec3 C, float R, vec3 origin, vec3 d) {
 #ifdef MEDIUM_BAKE
     // the medium's tables (backends/gl/env_table.py): every ray meets a droplet, which sends
     // its environment terms (1) or the sun (2)
-    vec3 c, t;
-    env_table(d, R, c, t);
 #ifdef NEIGHBOUR_SUN
     return sun_table(origin, R, origin - d);
 #else
+    vec3 c, t;
+    env_table(d, R, c, t);
     return c + t * scene_seen(origin, d);
 #endif
 #endif

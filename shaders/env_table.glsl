@@ -2,17 +2,16 @@
 // terms, per polar angle of the view direction (the environment depends on elevation only)
 // and radius bin. Read by the per-droplet level of detail (droplet_flat.glsl) and by the
 // light between droplets (interdroplet.glsl: what a droplet behind looks like).
+#include "droplet_table.glsl"
 #if defined(DROPLET_FLAT) || defined(INTERDROPLET)
 uniform sampler2D u_env_table;     // rgb: colour (environment terms)
 uniform sampler2D u_env_table_t;   // rgb: transmittance (composite = transmit)
-uniform vec2 u_env_table_r;        // log(r_min), (bins - 1) / log(r_max / r_min), 0 for 1 bin
+uniform vec2 u_env_table_r;        // droplet_table.glsl's radius bins
 uniform int u_env_table_bins;
 
 // cos_axis: the cosine of the view's angle from the table's axis (+y: the environment's)
 vec2 env_table_uv(float cos_axis, float R) {
-    float k = clamp((log(R) - u_env_table_r.x) * u_env_table_r.y, 0.0,
-                    float(u_env_table_bins - 1));
-    return vec2(acos(clamp(cos_axis, -1.0, 1.0)) / PI, (k + 0.5) / float(u_env_table_bins));
+    return droplet_table_uv(cos_axis, R, u_env_table_r, u_env_table_bins);
 }
 
 // A droplet of radius R seen along v: the colour it sends and its transmittance.
