@@ -4,7 +4,7 @@
 // (shaders/env_table.comp). The environment (scenes/environment.py) depends on elevation
 // only, so that average depends on the view direction's polar angle (x) and on the radius
 // (y, log-spaced bins, when the droplets absorb). With the local scene (local_env = screen,
-// probe), what it adds over the environment is integrated on a few points of the disc
+// probe, trace), what it adds over the environment is integrated on a few points of the disc
 // (FLAT_LOCAL, below); the light between droplets mixes in what droplets met send
 // (medium_flat). The fragment stage then only decides coverage and depth. Included by the vertex stages (the fragment stage reads the result as
 // flat inputs).
@@ -40,7 +40,7 @@ vec3 medium_flat(vec3 C, float R, vec3 v, vec3 scene_color) {
 #ifdef HAS_SUN
     // the sun the droplets met send peaks toward the sun (their forward-refracted light):
     // those rays meet droplets as often as the sun's do, 1 - the sun shadow
-    col += (1.0 - g_sun_shadow) * g_sun_shadow *
+    col += (1.0 - g_sun_shadow) * g_sun_shadow * SUN_OPEN *
            texture(u_medium_table_sun, env_table_uv(dot(v, u_sun_dir), R)).rgb;
 #endif
     return col;
@@ -52,6 +52,9 @@ void droplet_flat(vec3 C, float R, vec3 eye, out vec3 color, out vec3 transmit) 
     env_table(normalize(C - eye), R, color, transmit);
 #ifdef INTERDROPLET
     medium_at(C);
+#endif
+#ifdef OCCLUDER_SHADOW
+    occluder_shadow_at(C);
 #endif
 #ifdef FLAT_LOCAL
     // the local scene's difference from the environment (a control variate: the table has

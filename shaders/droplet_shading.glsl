@@ -2,7 +2,8 @@
 // the sun on the front and back points (directly or through the droplet), the Fresnel
 // weights of Table 1, Bouguer absorption, cubemap reflection / refraction.
 // Switches (compiled in only when the scene needs them): HAS_SUN, HAS_DIFFUSE,
-// HAS_ABSORPTION, HAS_ENV, COMPOSITE_OPAQUE, PATHS_FIRST, LOCAL_SCREEN, LOCAL_PROBE, and
+// HAS_ABSORPTION, HAS_ENV, COMPOSITE_OPAQUE, PATHS_FIRST, LOCAL_SCREEN, LOCAL_PROBE,
+// LOCAL_TRACE, OCCLUDER_SHADOW (occluder_trace.glsl), and
 // SUN_TABLE (the shading level of detail: the sun terms from sun_table.glsl), INTERDROPLET
 // (light between droplets, interdroplet.glsl).
 #include "optics.glsl"
@@ -31,19 +32,27 @@ vec3 env(vec3 d) { return texture(u_env, d).rgb; }
 #endif
 #include "screen_trace.glsl"
 #include "probe.glsl"
+#include "occluder_trace.glsl"
 #include "sun_table.glsl"
 #include "env_table.glsl"
 #include "interdroplet.glsl"
-#if defined(HAS_ENV) || defined(LOCAL_SCREEN) || defined(LOCAL_PROBE) || defined(INTERDROPLET)
+#if defined(LOCAL_SCREEN) || defined(LOCAL_PROBE) || defined(LOCAL_TRACE)
+#define HAS_LOCAL_SCENE
+#endif
+#if defined(HAS_ENV) || defined(HAS_LOCAL_SCENE) || defined(INTERDROPLET)
 #define HAS_LOCAL_ENV
-#if defined(DROPLET_FLAT) && (defined(LOCAL_SCREEN) || defined(LOCAL_PROBE))
+#if defined(DROPLET_FLAT) && defined(HAS_LOCAL_SCENE)
 #define FLAT_LOCAL
 bool g_env_only = false;     // droplet_flat.glsl: the environment alone, for its difference
 #endif
-// What a ray leaving the droplet at origin along d sees: the opaque scene where a screen
-// trace finds it (local_env = screen, probe+screen), else the probe of the local scene
-// (probe, probe+screen), else the environment cubemap (the paper).
+// What a ray leaving the droplet at origin along d sees: the occluder it meets (local_env =
+// trace), or the opaque scene where a screen trace finds it (screen, probe+screen), else the
+// probe of the local scene (probe, probe+screen), else the environment cubemap (the paper).
 vec3 scene_seen(vec3 origin, vec3 d) {
+#ifdef LOCAL_TRACE
+    vec3 c;
+    if (occluder_seen(origin, d, c)) return c;
+#endif
 #ifdef LOCAL_SCREEN
     vec3 c;
     if (screen_trace(origin, d, c)) return c;
@@ -149,6 +158,9 @@ DropletShade shade_droplet(vec3 P, vec3 C, float R, vec3 eye) {
     vec3 col = vec3(0.0);
 #ifdef MEDIUM_PER_RAY
     medium_at(C);
+#endif
+#if defined(OCCLUDER_SHADOW) && !defined(DROPLET_FLAT)
+    occluder_shadow_at(C);       // (droplet_flat.glsl sets it once per droplet)
 #endif
 #ifdef HAS_LOCAL_ENV
     col += fresnel_R(-dot(v, nf), eta) * local_env(C, R, P, reflect(v, nf));

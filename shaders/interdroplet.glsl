@@ -115,7 +115,7 @@ vec3 droplet_met(vec3 o, vec3 d, float R, vec3 far) {
     env_table(d, R, c, t);
     c = mix(g_medium_S, c, g_medium_T);
 #ifdef HAS_SUN
-    c += g_sun_shadow * sun_table(o, R, o - d);
+    c += g_sun_shadow * SUN_OPEN * sun_table(o, R, o - d);   // (its occluder shadow: ours)
 #endif
     return c + t * far;
 }
@@ -126,10 +126,10 @@ vec3 between_droplets(vec3 C, float R, vec3 o, vec3 d, vec3 far) {
     return mix(droplet_met(o, d, R, far), far, exp(-optical_depth(C, R, o, d)));
 }
 #endif
-#define SUN_SHADOW g_sun_shadow
+#define SUN_SHADOW (g_sun_shadow * SUN_OPEN)
 #if !defined(DROPLET_FLAT) && !defined(MEDIUM_FIELD_BAKE)
 #define MEDIUM_PER_RAY           // per pixel: each ray leaving the droplet (droplet_flat.glsl
 #endif                           // has the per-droplet rule)
 #else
-#define SUN_SHADOW 1.0
+#define SUN_SHADOW SUN_OPEN
 #endif

@@ -68,6 +68,15 @@ class Model:
             return np.zeros(d.shape[:-1] + (3,))
         return envmod.sample_cubemap(self.cube, d.reshape(-1, 3)).reshape(d.shape[:-1] + (3,))
 
+    def seen(self, o, d):
+        """What a ray leaving a droplet at o along d sees: the environment (a subclass may
+        put a local scene in front of it)."""
+        return self.env_rad(d)
+
+    def sun_open(self, C):
+        """1 where the sun reaches the droplet at C (M,3), 0 in an occluder's shadow."""
+        return np.ones(len(C))
+
     def lobe(self, m, l, o, kd, ks):
         val = ggx_spec(m, l, o, self.rough) * ks
         val = val + self.kd / np.pi * np.maximum(_dot(m, l), 0) * kd
@@ -102,7 +111,7 @@ class Model:
         nf = _unit(P - C)
         eta = self.eta
         Tv, Rv = fresnel(-_dot(v, nf), eta)
-        col = Rv[:, None] * self.env_rad(v - 2 * _dot(v, nf)[:, None] * nf)
+        col = Rv[:, None] * self.seen(P, v - 2 * _dot(v, nf)[:, None] * nf)
         t = refract_in(v, nf, eta)
         pc = P - C
         b = _dot(pc, t)
@@ -128,10 +137,10 @@ class Model:
         for F, T, Rf, ln, ok in self.inside(nb, R):
             c = np.exp(-self.chi * ln[:, None]) * self.lobe(-nb, -F, -t, T, T * Rf)
             back += np.where((~direct_b & ok)[:, None], c, 0.0)
-        col = col + front + Tv[:, None] * a_view * back
+        col = col + self.sun_open(C)[:, None] * (front + Tv[:, None] * a_view * back)
         trans = (Tv * Tv)[:, None] * a_view
         if self.composite == "opaque":
-            col = col + trans * self.env_rad(refract_out(t, nb, eta))
+            col = col + trans * self.seen(B, refract_out(t, nb, eta))
             trans = np.zeros_like(trans)
         return col, trans
 

@@ -1,7 +1,8 @@
 """local_env on the GL device: a droplet in front of a uniformly coloured wall refracts the
 wall's colour with `screen` (the opaque scene traced in screen space), `probe` (a cube map
-of the opaque scene from the droplets' centroid) and `probe+screen`; with the paper's
-cubemap it refracts the sky. No NaN/Inf over the hard cases with every setting."""
+of the opaque scene from the droplets' centroid), `probe+screen` and `trace` (the
+occluders' triangles, tests/test_occluder_trace.py); with the paper's cubemap it refracts the
+sky. No NaN/Inf over the hard cases with every setting."""
 import dataclasses as dc
 
 import numpy as np
@@ -28,7 +29,7 @@ def _droplet_before_a_wall():
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
-@pytest.mark.parametrize("local", ["screen", "probe", "probe+screen"])
+@pytest.mark.parametrize("local", ["screen", "probe", "probe+screen", "trace"])
 def test_a_droplet_refracts_the_wall_behind_it(backend, local):
     sc = _droplet_before_a_wall()
     h, w = sc.camera.resolution[1], sc.camera.resolution[0]
@@ -57,6 +58,7 @@ def test_hard_cases_stay_finite_with_every_setting(backend, case):
     scene = generate("hard-cases", seed=0, resolution=(96, 54), params={"case": case})
     for coverage in ("raster", "analytic"):
         for composite in ("opaque", "transmit"):
-            fr = render(scene, backend=backend, local_env="probe+screen", coverage=coverage,
-                        composite=composite, probe_size=32)
-            assert np.isfinite(fr.image).all(), (coverage, composite)
+            for local in ("probe+screen", "trace"):
+                fr = render(scene, backend=backend, local_env=local, coverage=coverage,
+                            composite=composite, probe_size=32, sun_shadow="occluders")
+                assert np.isfinite(fr.image).all(), (coverage, composite, local)

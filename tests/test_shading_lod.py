@@ -133,15 +133,15 @@ def _before_a_wall(center, droplets=True):
 
 @pytest.mark.parametrize("backend", [GLImpostorBackend, GLTessBackend])
 @pytest.mark.parametrize("local, tol", [("cubemap", 0.015), ("probe", 0.025),
-                                        ("screen", 0.09)])
+                                        ("screen", 0.09), ("trace", 0.025)])
 @pytest.mark.parametrize("center", [(0, 0, 0), (0.3, -0.2, 0.5)])
 def test_the_local_scene_per_droplet_is_the_per_pixel_disc_average(backend, local, tol,
                                                                    center):
     """In front of a wall, the per-droplet value (the environment table plus the local
     scene's difference from it on 6 x 8 points) against the full model per pixel, x4
     supersampled, averaged over the disc (the wall behind subtracted where the droplet
-    covers part of a pixel). Measured: cubemap 0.5-0.6 %, probe 0.4-1.0 %, screen 1.0 %
-    centred and 6.4 % off-centre, of the brightest channel (the screen trace's hits end
+    covers part of a pixel). Measured: cubemap 0.5-0.6 %, probe and trace 0.4-1.0 %,
+    screen 1.0 % centred and 6.4 % off-centre, of the brightest channel (the screen trace's hits end
     where refracted rays leave the screen, a jump the 48 points resolve coarsely); with
     2 x 4 points the screen case was 16 % off in a wider view."""
     sc, bare = _before_a_wall(center), _before_a_wall(center, droplets=False)
@@ -168,3 +168,31 @@ def test_hard_cases_finite_with_the_level_of_detail(case):
             fr = render(scene, backend=backend, shade_lod_px=1000, composite="transmit",
                         shade_lod_env=env)
             assert np.isfinite(fr.image).all() and fr.image.min() >= 0, (backend, env)
+
+
+def test_a_second_prepare_reuses_the_baked_tables_and_a_new_sky_bakes_again(monkeypatch):
+    """backends/gl/bake_cache.py: the same material, sun and environment upload the tables
+    baked before (no compute shader runs: bit-identical images); another sky is a new bake."""
+    import dataclasses as dc
+    from backends.gl import bake_cache, env_table, sun_table
+    scene = generate("tire-spray", 300, 2, resolution=(160, 90))
+    bake_cache.clear()
+    first = render(scene, backend=GLImpostorBackend, shade_lod_px=1000, interdroplet="medium")
+    baked = []
+
+    def counting(real):
+        def compute(ctx, name, defines=None):
+            baked.append(name)
+            return real(ctx, name, defines)
+        return compute
+    monkeypatch.setattr(env_table, "compute", counting(env_table.compute))
+    monkeypatch.setattr(sun_table, "compute", counting(sun_table.compute))
+    again = render(scene, backend=GLImpostorBackend, shade_lod_px=1000, interdroplet="medium")
+    assert baked == [] and np.array_equal(again.image, first.image)
+    sky = dc.replace(scene.environment, zenith=(0.6, 0.3, 0.2))
+    other = render(dc.replace(scene, environment=sky), backend=GLImpostorBackend,
+                   shade_lod_px=1000, interdroplet="medium")
+    # the environment table and both of the medium's (which read it) bake again; the sun
+    # table does not read the environment
+    assert sorted(baked) == ["env_table.comp"] * 3, baked
+    assert not np.array_equal(other.image, first.image)

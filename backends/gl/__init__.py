@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import hashlib
 import math
 import os
 import re
@@ -45,7 +46,7 @@ UNIT = {"env": 0, "opaque_depth": 1, "prev_depth": 2, "acc_color": 3, "acc_trans
         "layer_color": 5, "layer_transmit": 6, "hiz": 7, "prev_id": 8, "opaque_color": 9,
         "tex": 10, "probe": 11, "sun_table": 12, "env_table": 13,
         "env_table_t": 14, "medium": 15, "medium_table": 16, "medium_table_sun": 17,
-        "medium_light": 18, "medium_sun": 19}
+        "medium_light": 18, "medium_sun": 19, "occ_nodes": 20, "occ_tris": 21, "occ_tex": 22}
 
 
 class ShaderError(RuntimeError):
@@ -151,11 +152,13 @@ class OpaqueScene:
         env = scene.environment
         self.has_env = env.type != "none" and env.intensity > 0
         self.env_tex = None
+        self.env_digest = None        # what the environment holds, for the bake cache
         self.brightest = 0.0      # the brightest radiance anything behind a droplet can show
         if self.has_env:
             n = envmod.CUBE_SIZE
             cube = envmod.bake_cubemap(env, n)
             self.brightest = float(cube.max())
+            self.env_digest = hashlib.sha256(np.ascontiguousarray(cube).tobytes()).hexdigest()
             self.env_tex = ctx.texture_cube((n, n), 3, dtype="f4",
                                             data=np.ascontiguousarray(cube).tobytes())
             self.env_tex.filter = (moderngl.LINEAR, moderngl.LINEAR)

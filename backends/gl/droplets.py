@@ -27,6 +27,7 @@ from .culling import FORMAT, MODES, STAGES, Culler, droplet_records
 from .env_table import SYMMETRIC, EnvTable
 from .lod import projected_radius_px
 from .medium import Medium
+from .occluder_trace import OccluderTrace
 from .probe import Probe
 from .sun_table import SunTable
 
@@ -131,8 +132,15 @@ class GLDropletBackend(Backend):
                             "environment only, the paper), 'screen' (the opaque scene traced in "
                             "screen space, the cubemap where the trace misses), 'probe' (the "
                             "opaque scene as a cube map from the droplets' centroid, rendered "
-                            "each frame, parallax-corrected) or 'probe+screen'", str,
-                            choices=("cubemap", "screen", "probe", "probe+screen")),
+                            "each frame, parallax-corrected), 'probe+screen', or 'trace' (the "
+                            "occluders' own triangles, ray traced: exactly the occluder a ray "
+                            "meets, the cubemap where it meets none)", str,
+                            choices=("cubemap", "screen", "probe", "probe+screen", "trace")),
+        "sun_shadow": Option("none", "the occluders' shadow on droplets: 'none' (the sun "
+                             "reaches every droplet, the paper) or 'occluders' (a ray toward "
+                             "the sun from each droplet's centre through the occluders' "
+                             "triangles: behind one, a droplet gets no sun)", str,
+                             choices=("none", "occluders")),
         # chosen by measurement: at tire spray 10^4 (640x360) 2 px is the fastest setting on
         # the speed-against-error front and beats the paper's full model (0) on both
         # (docs/measurements/gl-defaults-tire-spray-1e4-640x360.md); 0 is the paper's
@@ -201,6 +209,9 @@ class GLDropletBackend(Backend):
         self.opaque = OpaqueScene(self.ctx, scene, self.size)
         self.probe = (Probe(self.ctx, scene, settings["probe_size"])
                       if "probe" in settings["local_env"] else None)
+        self.trace = (OccluderTrace(self.ctx, scene) if scene.occluders and (
+            settings["local_env"] == "trace" or settings["sun_shadow"] == "occluders")
+            else None)
         self._compile(scene, settings)
         self._allocate()
         self._prepare_culling(scene, settings)
@@ -217,6 +228,10 @@ class GLDropletBackend(Backend):
                      "COVERAGE_ANALYTIC": settings["coverage"] == "analytic",
                      "LOCAL_SCREEN": "screen" in settings["local_env"],
                      "LOCAL_PROBE": "probe" in settings["local_env"],
+                     "LOCAL_TRACE": (self.trace is not None
+                                     and settings["local_env"] == "trace"),
+                     "OCCLUDER_SHADOW": (self.trace is not None and max(sun.irradiance) > 0
+                                         and settings["sun_shadow"] == "occluders"),
                      "ADAPTIVE_PEEL": settings["peel_epsilon"] > 0,
                      "INTERDROPLET": settings["interdroplet"] == "medium",
                      # the droplet index per texel is read only by the cascade
@@ -234,6 +249,7 @@ class GLDropletBackend(Backend):
                     "u_chi": m.absorption, "u_size": self.size,
                     "u_inv_view_proj": inv_view_proj(scene),
                     **(self.probe.uniforms() if self.probe is not None else {}),
+                    **(self.trace.uniforms if self.trace is not None else {}),
                     **(self.medium.uniforms if self.medium is not None else {}),
                     **self._peel_uniforms(settings),
                     **self.uniforms(scene, settings)}
@@ -290,7 +306,8 @@ class GLDropletBackend(Backend):
         if self.opaque.env_tex is not None:
             bind({"env": self.opaque.env_tex})          # the bake reads the environment
         ids = np.concatenate([sp.ids for sp in on])
-        table = cls(self.ctx, self.defs, self.uni, scene.droplets.radii[ids])
+        table = cls(self.ctx, self.defs, self.uni, scene.droplets.radii[ids],
+                    inputs=(self.opaque.env_digest,))
         for sp in on:
             sp.uniforms.update(table.uniforms)
         return table
@@ -306,9 +323,13 @@ class GLDropletBackend(Backend):
         bind({"env_table": self.env_table.color, "env_table_t": self.env_table.transmit,
               **({"sun_table": self.sun_table.texture} if self.sun_table is not None else {})})
         radii = scene.droplets.radii
-        out = {"medium_table": EnvTable(self.ctx, self.defs, uni, radii, medium=1).color}
+        inputs = (self.opaque.env_digest, self.env_table.key,
+                  self.sun_table.key if self.sun_table is not None else None)
+        out = {"medium_table": EnvTable(self.ctx, self.defs, uni, radii, medium=1,
+                                        inputs=inputs).color}
         if self.defs["HAS_SUN"]:
-            out["medium_table_sun"] = EnvTable(self.ctx, self.defs, uni, radii, medium=2).color
+            out["medium_table_sun"] = EnvTable(self.ctx, self.defs, uni, radii, medium=2,
+                                               inputs=inputs).color
         return out
 
     def _peel_uniforms(self, settings) -> dict:
@@ -525,6 +546,8 @@ class GLDropletBackend(Backend):
         bind({"opaque_depth": self.opaque.depth, "opaque_color": self.opaque.color})
         if self.probe is not None:
             bind({"probe": self.probe.texture})
+        if self.trace is not None:
+            bind(self.trace.textures())
         if self.opaque.env_tex is not None:
             bind({"env": self.opaque.env_tex})
         if self.sun_table is not None:

@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import UNIT, compute
+import shaders
+from . import UNIT, bake_cache, compute, device_string
 from .sun_table import MAX_BINS, radius_bins
 
 POLAR = 64            # texels over 0..180 degrees from +y (the average is smooth in it)
@@ -18,28 +19,39 @@ SYMMETRIC = ("sky", "none")    # environment types that depend on elevation only
 
 class EnvTable:
     def __init__(self, ctx, defines: dict, uniforms: dict, radii, polar=POLAR, bins=MAX_BINS,
-                 sizes: dict | None = None, medium: int = 0):
+                 sizes: dict | None = None, medium: int = 0, inputs: tuple = ()):
         """sizes: the bake's RINGS / SECTORS (shaders/env_table.comp), to measure it.
         medium 1 / 2: the light between droplets' tables instead (shaders/droplet_flat.glsl):
         a droplet each of whose rays meets another droplet, which sends its environment
         terms (1, read from the environment table, bound) or its sun (2, from the sun
         table, bound; symmetric about the sun's axis, so baked with the sun along +y and
         read by the view's angle from the sun); `uniforms` then has those tables'
-        uniforms."""
+        uniforms. inputs: what the textures bound for the bake hold (the environment's
+        digest, the tables' keys), for bake_cache."""
         lo, hi, self.bins, r_uniform = radius_bins(radii, defines, bins)
         env_only = {k: v for k, v in defines.items()
                     if k in ("HAS_ENV", "HAS_ABSORPTION", "COMPOSITE_OPAQUE")}
         if medium:
             env_only.update(INTERDROPLET=True, MEDIUM_BAKE=medium)
-        prog = compute(ctx, "env_table.comp", {**env_only, **(sizes or {})})
+        defs = {**env_only, **(sizes or {})}
         tables = {k: v for k, v in uniforms.items() if k.startswith(("u_env_table_",
                                                                      "u_sun_table_"))}
-        for k, v in {"u_env": UNIT["env"], "u_ior": uniforms["u_ior"], "u_chi": uniforms["u_chi"],
-                     "u_sun_dir": (0.0, 1.0, 0.0), **tables,
-                     "u_texels": (polar, self.bins), "u_r_range": (lo, hi)}.items():
+        values = {"u_env": UNIT["env"], "u_ior": uniforms["u_ior"], "u_chi": uniforms["u_chi"],
+                  "u_sun_dir": (0.0, 1.0, 0.0), **tables,
+                  "u_texels": (polar, self.bins), "u_r_range": (lo, hi)}
+        shape = (polar, self.bins)
+        self.shape = shape
+        self.uniforms = {"u_env_table_r": r_uniform, "u_env_table_bins": self.bins}
+        self.key = bake_cache.key("env_table.comp", shaders.source("env_table.comp", defs),
+                                  sorted(values.items()), shape, inputs, device_string(ctx))
+        cached = bake_cache.lookup(self.key)
+        if cached is not None:
+            self.color, self.transmit = (bake_cache.upload(ctx, shape, a) for a in cached)
+            return
+        prog = compute(ctx, "env_table.comp", defs)
+        for k, v in values.items():
             if prog.get(k, None) is not None:     # optimised out when the scene lacks it
                 prog[k].value = v
-        shape = (polar, self.bins)
         self.color = ctx.texture(shape, 4, dtype="f4")
         self.transmit = ctx.texture(shape, 4, dtype="f4")
         for t in (self.color, self.transmit):
@@ -48,8 +60,8 @@ class EnvTable:
         self.transmit.bind_to_image(1, read=False, write=True)
         prog.run(*shape)
         ctx.memory_barrier()
-        self.shape = shape
-        self.uniforms = {"u_env_table_r": r_uniform, "u_env_table_bins": self.bins}
+        bake_cache.store(self.key, tuple(np.frombuffer(t.read(), np.float32).copy()
+                                         for t in (self.color, self.transmit)))
 
     def read(self) -> tuple[np.ndarray, np.ndarray]:
         """(colour, transmittance), each (bins, polar, 3) float32, for tests."""

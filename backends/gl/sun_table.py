@@ -7,7 +7,8 @@ import math
 
 import numpy as np
 
-from . import compute
+import shaders
+from . import bake_cache, compute, device_string
 
 ANGLES = 64           # texels over 0..180 degrees between view and sun direction
 MAX_BINS = 4          # radius bins (log-spaced) when the droplets absorb
@@ -25,25 +26,35 @@ def radius_bins(radii, defines: dict, bins: int) -> tuple[float, float, int, tup
 
 class SunTable:
     def __init__(self, ctx, defines: dict, uniforms: dict, radii, angles=ANGLES,
-                 bins=MAX_BINS, sizes: dict | None = None):
-        """sizes: the bake's COARSE / REFINE / FINE (shaders/sun_table.comp), to measure it."""
+                 bins=MAX_BINS, sizes: dict | None = None, inputs: tuple = ()):
+        """sizes: the bake's COARSE / REFINE / FINE (shaders/sun_table.comp), to measure it;
+        inputs: unused by this bake (it reads no texture), taken like EnvTable's."""
         lo, hi, self.bins, r_uniform = radius_bins(radii, defines, bins)
         sun_only = {k: v for k, v in defines.items()
                     if k in ("HAS_SUN", "HAS_DIFFUSE", "HAS_ABSORPTION", "PATHS_FIRST")}
-        prog = compute(ctx, "sun_table.comp", {**sun_only, **(sizes or {})})
+        defs = {**sun_only, **(sizes or {})}
         keep = {k: v for k, v in uniforms.items()
                 if k in ("u_ior", "u_rough", "u_sun_dir", "u_sun_E", "u_diffuse", "u_chi")}
-        for k, v in {**keep, "u_angles": angles, "u_bins": self.bins,
-                     "u_r_range": (lo, hi)}.items():
+        values = {**keep, "u_angles": angles, "u_bins": self.bins, "u_r_range": (lo, hi)}
+        self.angles = angles
+        self.uniforms = {"u_sun_table_r": r_uniform, "u_sun_table_bins": self.bins}
+        shape = (angles, self.bins)
+        self.key = bake_cache.key("sun_table.comp", shaders.source("sun_table.comp", defs),
+                                  sorted(values.items()), shape, device_string(ctx))
+        cached = bake_cache.lookup(self.key)
+        if cached is not None:
+            self.texture = bake_cache.upload(ctx, shape, cached[0])
+            return
+        prog = compute(ctx, "sun_table.comp", defs)
+        for k, v in values.items():
             if prog.get(k, None) is not None:     # optimised out when the scene lacks it
                 prog[k].value = v
-        self.texture = ctx.texture((angles, self.bins), 4, dtype="f4")
+        self.texture = ctx.texture(shape, 4, dtype="f4")
         self.texture.repeat_x = self.texture.repeat_y = False
         self.texture.bind_to_image(0, read=False, write=True)
         prog.run(angles, self.bins, 1)
         ctx.memory_barrier()
-        self.angles = angles
-        self.uniforms = {"u_sun_table_r": r_uniform, "u_sun_table_bins": self.bins}
+        bake_cache.store(self.key, (np.frombuffer(self.texture.read(), np.float32).copy(),))
 
     def read(self) -> np.ndarray:
         """(bins, angles, 3) float32, for tests and measurements."""
