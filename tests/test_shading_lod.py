@@ -141,8 +141,8 @@ def test_the_local_scene_per_droplet_is_the_per_pixel_disc_average(backend, loca
     scene's difference from it on 6 x 8 points) against the full model per pixel, x4
     supersampled, averaged over the disc (the wall behind subtracted where the droplet
     covers part of a pixel). Measured: cubemap 0.5-0.6 %, probe and trace 0.4-1.0 %,
-    screen 1.0 % centred and 6.4 % off-centre, of the brightest channel (the screen trace's hits end
-    where refracted rays leave the screen, a jump the 48 points resolve coarsely); with
+    screen 1.0 % centred and 6.4 % off-centre, of the brightest channel (the screen trace's
+    hits end where refracted rays leave the screen, a jump the 48 points resolve coarsely); with
     2 x 4 points the screen case was 16 % off in a wider view."""
     sc, bare = _before_a_wall(center), _before_a_wall(center, droplets=False)
     full = render(sc, backend=backend, supersample=4, local_env=local)
