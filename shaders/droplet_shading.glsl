@@ -30,15 +30,15 @@ uniform vec3 u_chi;          // 1/length
 uniform samplerCube u_env;
 vec3 env(vec3 d) { return texture(u_env, d).rgb; }
 #endif
+#if defined(LOCAL_SCREEN) || defined(LOCAL_PROBE) || defined(LOCAL_TRACE)
+#define HAS_LOCAL_SCENE
+#endif
 #include "screen_trace.glsl"
 #include "probe.glsl"
 #include "occluder_trace.glsl"
 #include "sun_table.glsl"
 #include "env_table.glsl"
 #include "interdroplet.glsl"
-#if defined(LOCAL_SCREEN) || defined(LOCAL_PROBE) || defined(LOCAL_TRACE)
-#define HAS_LOCAL_SCENE
-#endif
 #if defined(HAS_ENV) || defined(HAS_LOCAL_SCENE) || defined(INTERDROPLET)
 #define HAS_LOCAL_ENV
 #if defined(DROPLET_FLAT) && defined(HAS_LOCAL_SCENE)

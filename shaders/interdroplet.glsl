@@ -65,6 +65,44 @@ vec3 droplet_albedo(float R) {
 #endif
 }
 
+#if defined(HAS_LOCAL_SCENE) && defined(COMPOSITE_OPAQUE)
+vec3 scene_seen(vec3 origin, vec3 d);     // (droplet_shading.glsl)
+vec3 g_met_T = vec3(-1.0);                // droplet_T's value, once per shader invocation
+
+// The share of a droplet's light that it refracts through from behind: the disc average of
+// T^2 and the absorption along the chord (Gauss for 2 mu dmu), for a droplet of radius R.
+vec3 droplet_T(float R) {
+    if (g_met_T.x >= 0.0) return g_met_T;
+    vec3 t = vec3(0.0);
+    for (int i = 0; i < 6; ++i) {
+        float st = sqrt(1.0 - DISC_MU[i] * DISC_MU[i]) / u_ior;
+        float T = fresnel_T(DISC_MU[i], u_ior);
+#ifdef HAS_ABSORPTION
+        t += DISC_W[i] * T * T * exp(-u_chi * 2.0 * R * sqrt(1.0 - st * st));
+#else
+        t += vec3(DISC_W[i] * T * T);
+#endif
+    }
+    g_met_T = t;
+    return t;
+}
+#endif
+
+// What the local scene changes in a droplet met along d (radius R) that the environment
+// table lit by the sky alone: its refracted light comes mostly from around d, so the part
+// it refracts through takes what lies beyond along d (far) instead of the environment there.
+vec3 met_local(vec3 d, float R, vec3 far) {
+#if defined(HAS_LOCAL_SCENE) && defined(COMPOSITE_OPAQUE)
+#ifdef HAS_ENV
+    return droplet_T(R) * (far - env(d));
+#else
+    return droplet_T(R) * far;
+#endif
+#else
+    return vec3(0.0);
+#endif
+}
+
 // The light inside the cloud at x: with T_k the transmittance toward 14 directions (the axes
 // and the diagonals) and L_k what a droplet seen along d_k sends of the environment, the
 // light the other droplets send, taken isotropic, is the S of S = <T L> + a (1 - <T>) S
@@ -83,6 +121,9 @@ vec4 medium_source(vec3 x, float R) {       // (a S, <T>)
         float T = exp(-optical_depth(x, 0.0, x, d));
         vec3 c, t;
         env_table(d, R, c, t);
+#if defined(HAS_LOCAL_SCENE) && defined(COMPOSITE_OPAQUE)
+        c += met_local(d, R, scene_seen(x, d));
+#endif
         sT += T;
         sL += T * c;
     }
@@ -113,7 +154,7 @@ void medium_at(vec3 C) {
 vec3 droplet_met(vec3 o, vec3 d, float R, vec3 far) {
     vec3 c, t;
     env_table(d, R, c, t);
-    c = mix(g_medium_S, c, g_medium_T);
+    c = mix(g_medium_S, c + met_local(d, R, far), g_medium_T);
 #ifdef HAS_SUN
     c += g_sun_shadow * SUN_OPEN * sun_table(o, R, o - d);   // (its occluder shadow: ours)
 #endif

@@ -68,9 +68,10 @@ DIRS = np.array([(1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0,
 DIRS /= np.linalg.norm(DIRS, axis=1, keepdims=True)
 
 
-def _field(scene, met, x):
+def _field(scene, met, x, local=None):
     """float64 of what shaders/medium_light.comp bakes, read at x as the shader does (linear
-    between cell centres): (a S, <T>, the sun's transmittance); clear droplets: a = 1."""
+    between cell centres): (a S, <T>, the sun's transmittance); clear droplets: a = 1.
+    local(c, dirs): what the local scene adds to the droplets met from cell centre c."""
     g = _grid(scene)
     _, lo, h, _ = g
     u = (np.asarray(x, np.float64) - lo) / h - 0.5
@@ -80,7 +81,8 @@ def _field(scene, met, x):
     for corner in np.ndindex(2, 2, 2):
         c = lo + (k0 + corner + 0.5) * h
         T = np.exp(-np.array([_walk(g, c, d) for d in DIRS]))
-        S = (T[:, None] * met(DIRS)).mean(0) / max(T.mean(), 1e-3)
+        L = met(DIRS) + (local(c, DIRS) if local is not None else 0.0)
+        S = (T[:, None] * L).mean(0) / max(T.mean(), 1e-3)
         sun = np.exp(-_walk(g, c, -np.asarray(scene.sun.direction)))
         w = np.prod(np.where(corner, f, 1 - f))
         out += w * np.r_[S, T.mean(), sun]
@@ -168,6 +170,87 @@ def test_refracted_rays_into_a_dense_cloud_see_its_droplets(backend, dense):
            render(sc, backend=backend).image[c, c, :3].mean((0, 1)))
     assert np.abs(want).max() > 0.05                         # the cloud looks unlike the sky
     assert np.abs(got - want).max() < 0.02 * np.abs(want).max(), (got, want)
+
+
+def _disc_T2(eta):
+    """float64: a clear droplet's disc average of T^2 (what it refracts through from behind,
+    weight 2 mu dmu)."""
+    x, w = np.polynomial.legendre.leggauss(200)
+    mu = 0.5 * (x + 1)
+    return float(np.sum(w * mu * ref_fresnel(mu, eta)[0] ** 2))
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_droplets_met_refract_the_occluder_beyond_them(backend, dense):
+    """With local_env = trace, a droplet met (and the cloud's light) refracts what lies beyond
+    it along the ray instead of the sky there: a red wall behind the dense cloud, against
+    float64 (the disc's T^2 times the wall less the sky, per ray and per baked direction)."""
+    import dataclasses as dc
+    from scenes.model import Checker, Plane
+    sc0, model, met, _, _ = dense
+    red = np.array([0.9, 0.05, 0.05])
+    wall = Plane(center=(0, 0, -2.5), normal=(0, 0, 1), size=(12, 12),
+                 texture=Checker(a=tuple(red), b=tuple(red), cells=(1, 1)))
+    sc = dc.replace(sc0, occluders=(wall,))
+    t2 = _disc_T2(sc.material.ior)
+
+    def local(c, dirs):                      # the wall where a ray from c meets it
+        t = (-2.5 - c[2]) / np.where(dirs[:, 2] < 0, dirs[:, 2], -1e-30)
+        hit = (dirs[:, 2] < 0) & np.all(np.abs((c + t[:, None] * dirs)[:, :2]) <= 6, axis=1)
+        return np.where(hit[:, None], t2 * (red - model.env_rad(dirs)), 0.0)
+    aS, T, _ = _field(sc, met, (0.0, 0.0, 0.0), local)
+    back = np.array([[0.0, 0.0, -1.0]])
+    seen = T * (met(back) + t2 * (red - model.env_rad(back))) + (1 - T) * aS
+    tv = ref_fresnel(1.0, sc.material.ior)[0]
+    t_ray = np.exp(-_walk(_grid(sc), (0.0, 0.0, -PROBE_R), back[0]))
+    want = tv * tv * (1 - t_ray) * (seen - red)[0]
+    c = slice(117, 123)
+    got = (render(sc, backend=backend, interdroplet="medium", local_env="trace",
+                  shade_lod_px=0).image[c, c, :3].mean((0, 1)) -
+           render(sc, backend=backend, local_env="trace", shade_lod_px=0)
+           .image[c, c, :3].mean((0, 1)))
+    # the wall changes what the cloud looks like (the sky-lit droplets would be bluer)
+    sky_lit = tv * tv * (1 - t_ray) * ((T * met(back) + (1 - T) * _field(sc, met, (0, 0, 0))[0])
+                                       - red)[0]
+    assert np.abs(want - sky_lit).max() > 0.05
+    assert np.abs(got - want).max() < 0.02 * np.abs(want).max(), (got, want, sky_lit)
+
+
+@pytest.mark.gl
+def test_the_clouds_light_sees_the_occluder_beyond_it(dense):
+    """The baked cloud light with local_env = trace: at a cell by the cloud's back face, the
+    droplets met toward the red wall refract it (float64 of the bake at that cell centre)."""
+    import dataclasses as dc
+    from scenes.model import Checker, Plane
+    sc0, model, met, _, _ = dense
+    red = np.array([0.9, 0.05, 0.05])
+    wall = Plane(center=(0, 0, -2.5), normal=(0, 0, 1), size=(12, 12),
+                 texture=Checker(a=tuple(red), b=tuple(red), cells=(1, 1)))
+    sc = dc.replace(sc0, occluders=(wall,))
+    t2 = _disc_T2(sc.material.ior)
+
+    def local(c, dirs):
+        t = (-2.5 - c[2]) / np.where(dirs[:, 2] < 0, dirs[:, 2], -1e-30)
+        hit = (dirs[:, 2] < 0) & np.all(np.abs((c + t[:, None] * dirs)[:, :2]) <= 6, axis=1)
+        return np.where(hit[:, None], t2 * (red - model.env_rad(dirs)), 0.0)
+    _, lo, h, _ = _grid(sc)
+    b = GLImpostorBackend()
+    b.prepare(sc, b.settings({"interdroplet": "medium", "local_env": "trace",
+                              "shade_lod_px": 0}))
+    try:
+        nx, ny, nz = b.medium.light.size
+        light = np.frombuffer(b.medium.light.read(), np.float32).reshape(nz, ny, nx, 4)
+    finally:
+        b.close()
+    k = np.array([nx // 2, ny // 2, int((-1.95 - lo[2]) / h)])   # by the back face
+    x = lo + (k + 0.5) * h
+    with_wall = _field(sc, met, x, local)[0]
+    sky_only = _field(sc, met, x)[0]
+    got = light[k[2], k[1], k[0], :3]
+    assert np.abs(with_wall - sky_only).max() > 0.05
+    assert np.abs(got - with_wall).max() < 0.02 * np.abs(with_wall).max(), (got, with_wall,
+                                                                           sky_only)
 
 
 @pytest.mark.gl

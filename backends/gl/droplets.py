@@ -258,7 +258,7 @@ class GLDropletBackend(Backend):
         self.medium_tables = self._medium_tables(specs, scene)
         if self.medium is not None:
             self.medium.bake_light(ctx, self.defs, self.uni, self.env_table,
-                                   scene.droplets.radii)
+                                   scene.droplets.radii, self.trace)
         d = scene.droplets
         self.groups_ = []
         # run.json's defines: the shared ones and every group's own (SUN_TABLE, ...)

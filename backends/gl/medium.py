@@ -45,11 +45,13 @@ class Medium:
         self.texture = ctx.texture3d((nx, ny, nz), 1, self.sigma.tobytes(), dtype="f4")
         self.uniforms = {"u_medium_lo": tuple(lo), "u_medium_h": h, "u_medium_rmax": r_max}
 
-    def bake_light(self, ctx, defines: dict, uniforms: dict, env_table, radii) -> None:
+    def bake_light(self, ctx, defines: dict, uniforms: dict, env_table, radii,
+                   trace=None) -> None:
         """The fields each droplet reads (shaders/medium_light.comp): the cloud's light and
         the mean transmittance, and the sun's transmittance, per cell, from the environment
-        table (gl/env_table.py)."""
-        keep = ("HAS_ENV", "HAS_ABSORPTION", "COMPOSITE_OPAQUE", "HAS_SUN")
+        table (gl/env_table.py); with local_env = trace (trace: gl/occluder_trace.py), the
+        droplets met refract the occluders beyond them."""
+        keep = ("HAS_ENV", "HAS_ABSORPTION", "COMPOSITE_OPAQUE", "HAS_SUN", "LOCAL_TRACE")
         prog = compute(ctx, "medium_light.comp",
                        {**{k: v for k, v in defines.items() if k in keep},
                         "INTERDROPLET": True, "MEDIUM_FIELD_BAKE": True})
@@ -64,7 +66,8 @@ class Medium:
         light.bind_to_storage_buffer(0)
         sun.bind_to_storage_buffer(1)
         bind({"medium": self.texture, "env_table": env_table.color,
-              "env_table_t": env_table.transmit})
+              "env_table_t": env_table.transmit,
+              **(trace.textures() if defines.get("LOCAL_TRACE") else {})})
         prog.run(-(-nx // 4), -(-ny // 4), -(-nz // 4))
         ctx.memory_barrier()
         self.light = ctx.texture3d((nx, ny, nz), 4, dtype="f4")
