@@ -14,9 +14,9 @@ uniform int u_occ_nodes_n;
 
 vec4 occ_fetch(sampler2D s, int k) { return texelFetch(s, ivec2(k % OCC_W, k / OCC_W), 0); }
 
-// Nearest hit along o + t d, 0 < t < t_max (both faces); any = true: stop at the first.
+// Nearest hit along o + t d, 0 < t < t_max (both faces); first_hit: stop at the first.
 // Returns the triangle (-1: none) with its t and barycentrics (u, v).
-int occ_trace(vec3 o, vec3 d, float t_max, bool any, out float t_hit, out vec2 bary) {
+int occ_trace(vec3 o, vec3 d, float t_max, bool first_hit, out float t_hit, out vec2 bary) {
     vec3 inv = 1.0 / mix(d, vec3(1e-30), lessThan(abs(d), vec3(1e-30)));
     int stack[OCC_STACK];
     int sp = 0, hit = -1;
@@ -54,7 +54,7 @@ int occ_trace(vec3 o, vec3 d, float t_max, bool any, out float t_hit, out vec2 b
             t_hit = t;
             bary = vec2(u, v);
             hit = i;
-            if (any) return hit;
+            if (first_hit) return hit;
         }
     }
     return hit;

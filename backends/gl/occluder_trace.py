@@ -72,7 +72,6 @@ class OccluderTrace:
         tri, uv, occ = triangles(scene)
         nodes, order = build_bvh(tri)
         tri, uv, occ = tri[order], uv[order], occ[order]
-        self.triangles, self.nodes = len(tri), len(nodes)
         # node: (min, first), (max, count); triangle: (v0, occluder), (e1, 0), (e2, 0),
         # (uv0, uv1), (uv2, 0, 0)
         self.node_tex = _texture(ctx, nodes.reshape(-1, 4))
