@@ -95,6 +95,8 @@ def test_gl(benchmark, backend, scene_name, size, culling):
 @pytest.mark.parametrize("variant", [
     pytest.param({"impostor": "quad", "shade_lod_px": 0}, id="quad"),
     pytest.param({"shade_lod_px": 0}, id="sprite"), pytest.param({}, id="sprite-defaults"),
+    pytest.param({"shade_lod_px": 0, "local_env": "trace", "sun_shadow": "occluders"},
+                 id="sprite-trace"),
     pytest.param({"shade_lod_px": 4, "shade_lod_env": "pixel"}, id="sprite-lod4-envpixel"),
     pytest.param({"shade_lod_px": 4}, id="sprite-lod4"),
     pytest.param({"shade_lod_px": 4, "culling": "cascade"}, id="sprite-lod4-cascade"),
@@ -104,8 +106,8 @@ def test_gl(benchmark, backend, scene_name, size, culling):
 def test_impostor_speed(benchmark, size, variant):
     """#17's configurations at 1280x720 on tire spray, the default composite: the geometry
     shader against the point sprite (the paper's full model, shade_lod_px=0), the defaults,
-    and the shading level of detail (the environment per pixel, or per droplet from its
-    table: the default)."""
+    the shading level of detail (the environment per pixel, or per droplet from its
+    table: the default), and the exact local scene per pixel (#15's accuracy front)."""
     scene = generate("tire-spray", size, 0, resolution=(1280, 720))
     _bench(benchmark, "gl-impostor", scene, variant)
 
