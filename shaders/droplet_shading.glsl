@@ -159,9 +159,6 @@ DropletShade shade_droplet(vec3 P, vec3 C, float R, vec3 eye) {
 #ifdef MEDIUM_PER_RAY
     medium_at(C);
 #endif
-#if defined(OCCLUDER_SHADOW) && !defined(DROPLET_FLAT)
-    occluder_shadow_at(C);       // (droplet_flat.glsl sets it once per droplet)
-#endif
 #ifdef HAS_LOCAL_ENV
     col += fresnel_R(-dot(v, nf), eta) * local_env(C, R, P, reflect(v, nf));
 #endif

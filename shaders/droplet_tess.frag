@@ -11,6 +11,9 @@ flat in uint f_id;
 flat in vec3 f_flat_color;      // the droplet shaded once (droplet_flat.glsl)
 flat in vec3 f_flat_transmit;
 #endif
+#if defined(OCCLUDER_SHADOW) && !defined(DROPLET_FLAT)
+flat in float f_sun_open;       // the occluders' shadow, traced once per droplet
+#endif
 layout(location = 0) out vec4 o_color;
 #ifndef COMPOSITE_OPAQUE
 layout(location = 1) out vec4 o_transmit;   // (opaque droplets pass 1 - coverage: layer.glsl)
@@ -29,6 +32,9 @@ uniform sampler2D u_prev_depth;
 out float gl_FragDepth;
 
 void main() {
+#if defined(OCCLUDER_SHADOW) && !defined(DROPLET_FLAT)
+    g_sun_open = f_sun_open;
+#endif
     ivec2 px = ivec2(gl_FragCoord.xy);
 #if defined(PEEL) && defined(ADAPTIVE_PEEL)
     if (peel_done(px)) discard;
@@ -60,6 +66,9 @@ void main() {
 }
 #else
 void main() {
+#if defined(OCCLUDER_SHADOW) && !defined(DROPLET_FLAT)
+    g_sun_open = f_sun_open;
+#endif
     ivec2 px = ivec2(gl_FragCoord.xy);
 #if defined(PEEL) && defined(ADAPTIVE_PEEL)
     if (peel_done(px)) discard;

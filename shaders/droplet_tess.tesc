@@ -13,6 +13,10 @@ in vec3 v_flat_transmit[];
 patch out vec3 p_flat_color;
 patch out vec3 p_flat_transmit;
 #endif
+#if defined(OCCLUDER_SHADOW) && !defined(DROPLET_FLAT)
+in float v_sun_open[];
+patch out float p_sun_open;
+#endif
 uniform float u_px_scale;     // pixels per unit tangent in the output image
 uniform float u_lod_px;       // allowed error, output pixels
 uniform int u_fixed_level;    // > 0: this level for every droplet (no LOD)
@@ -24,6 +28,9 @@ void main() {
 #ifdef DROPLET_FLAT
     p_flat_color = v_flat_color[0];
     p_flat_transmit = v_flat_transmit[0];
+#endif
+#if defined(OCCLUDER_SHADOW) && !defined(DROPLET_FLAT)
+    p_sun_open = v_sun_open[0];
 #endif
     vec3 cv = (u_view * vec4(d.xyz, 1.0)).xyz;
     int L;

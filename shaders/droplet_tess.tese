@@ -19,6 +19,10 @@ patch in vec3 p_flat_transmit;
 flat out vec3 f_flat_color;
 flat out vec3 f_flat_transmit;
 #endif
+#if defined(OCCLUDER_SHADOW) && !defined(DROPLET_FLAT)
+patch in float p_sun_open;
+flat out float f_sun_open;
+#endif
 
 void main() {
     vec4 d = p_droplet;
@@ -52,6 +56,9 @@ void main() {
 #ifdef DROPLET_FLAT
     f_flat_color = p_flat_color;
     f_flat_transmit = p_flat_transmit;
+#endif
+#if defined(OCCLUDER_SHADOW) && !defined(DROPLET_FLAT)
+    f_sun_open = p_sun_open;
 #endif
     gl_Position = u_proj * u_view * vec4(world, 1.0);
 }

@@ -10,10 +10,17 @@ flat out uint v_id;
 out vec3 v_flat_color;
 out vec3 v_flat_transmit;
 #endif
+#if defined(OCCLUDER_SHADOW) && !defined(DROPLET_FLAT)
+out float v_sun_open;           // the occluders' shadow, traced once per droplet
+#endif
 void main() {
     v_droplet = in_droplet;
     v_id = in_id;
 #ifdef DROPLET_FLAT
     droplet_flat(in_droplet.xyz, in_droplet.w, u_eye, v_flat_color, v_flat_transmit);
+#endif
+#if defined(OCCLUDER_SHADOW) && !defined(DROPLET_FLAT)
+    occluder_shadow_at(in_droplet.xyz);
+    v_sun_open = g_sun_open;
 #endif
 }

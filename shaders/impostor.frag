@@ -16,6 +16,9 @@ flat in uint f_id;
 flat in vec3 f_flat_color;      // the droplet shaded once (droplet_flat.glsl)
 flat in vec3 f_flat_transmit;
 #endif
+#if defined(OCCLUDER_SHADOW) && !defined(DROPLET_FLAT)
+flat in float f_sun_open;       // the occluders' shadow, traced once per droplet
+#endif
 layout(location = 0) out vec4 o_color;
 #ifndef COMPOSITE_OPAQUE
 layout(location = 1) out vec4 o_transmit;   // (opaque droplets pass 1 - coverage: layer.glsl)
@@ -30,6 +33,9 @@ uniform sampler2D u_prev_depth;
 #endif
 
 void main() {
+#if defined(OCCLUDER_SHADOW) && !defined(DROPLET_FLAT)
+    g_sun_open = f_sun_open;
+#endif
 #if defined(PEEL) && defined(ADAPTIVE_PEEL)
     if (peel_done(ivec2(gl_FragCoord.xy))) discard;
 #endif

@@ -12,6 +12,10 @@ in vec3 v_flat_transmit[];
 flat out vec3 f_flat_color;
 flat out vec3 f_flat_transmit;
 #endif
+#if defined(OCCLUDER_SHADOW) && !defined(DROPLET_FLAT)
+in float v_sun_open[];
+flat out float f_sun_open;
+#endif
 
 void main() {
     vec4 b;
@@ -24,6 +28,9 @@ void main() {
 #ifdef DROPLET_FLAT
         f_flat_color = v_flat_color[0];
         f_flat_transmit = v_flat_transmit[0];
+#endif
+#if defined(OCCLUDER_SHADOW) && !defined(DROPLET_FLAT)
+        f_sun_open = v_sun_open[0];
 #endif
         gl_Position = vec4(corners[i], z_ndc, 1.0);
         EmitVertex();

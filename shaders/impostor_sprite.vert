@@ -13,6 +13,9 @@ flat out uint f_id;
 flat out vec3 f_flat_color;     // the droplet shaded once (droplet_flat.glsl)
 flat out vec3 f_flat_transmit;
 #endif
+#if defined(OCCLUDER_SHADOW) && !defined(DROPLET_FLAT)
+flat out float f_sun_open;      // the occluders' shadow, traced once per droplet
+#endif
 uniform float u_point_margin_px;
 
 void main() {
@@ -23,6 +26,10 @@ void main() {
     gl_PointSize = 1.0;
     gl_Position = vec4(0.0, 0.0, 2.0, 1.0);             // outside the clip volume: dropped
     if (!impostor_rect(in_droplet, b, z_ndc)) return;
+#if defined(OCCLUDER_SHADOW) && !defined(DROPLET_FLAT)
+    occluder_shadow_at(in_droplet.xyz);
+    f_sun_open = g_sun_open;
+#endif
     vec2 side = 0.5 * (b.zw - b.xy) * vec2(u_size);
     gl_PointSize = max(side.x, side.y) + u_point_margin_px;
     gl_Position = vec4(0.5 * (b.xy + b.zw), z_ndc, 1.0);

@@ -78,7 +78,9 @@ bool occluder_seen(vec3 o, vec3 d, out vec3 color) {
 
 #ifdef OCCLUDER_SHADOW
 float g_sun_open = 1.0;         // 0: an occluder is between this droplet and the sun
-// Set once per droplet (from its centre: droplets are small beside the occluders).
+// Set once per droplet, in the vertex stage (from its centre: droplets are small beside the
+// occluders): droplet_flat.glsl, or passed flat to the fragment stage, which sets
+// g_sun_open from it before shading.
 void occluder_shadow_at(vec3 C) {
     float t;
     vec2 b;

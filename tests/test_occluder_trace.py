@@ -129,16 +129,19 @@ def _shadowed_and_open():
 
 
 @pytest.mark.gl
-@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("backend, kw", [(GLTessBackend, {}), (GLImpostorBackend, {}),
+                                         (GLImpostorBackend, {"impostor": "quad"})])
 @pytest.mark.parametrize("lod", [0, 1000])
-def test_a_droplet_behind_an_occluder_gets_no_sun(backend, lod):
+def test_a_droplet_behind_an_occluder_gets_no_sun(backend, kw, lod):
+    """The shadow is traced once per droplet in the vertex stage, and passed on to the
+    fragment stage through each pipeline's stages (tessellation, geometry, point sprite)."""
     sc = _shadowed_and_open()
     model = Traced(sc)
     assert model.sun_open(sc.droplets.centers.astype(np.float64)).tolist() == [0.0, 1.0]
-    shadow = render(sc, backend=backend, sun_shadow="occluders", shade_lod_px=lod)
-    lit = render(sc, backend=backend, shade_lod_px=lod)
+    shadow = render(sc, backend=backend, sun_shadow="occluders", shade_lod_px=lod, **kw)
+    lit = render(sc, backend=backend, shade_lod_px=lod, **kw)
     dark = render(dc.replace(sc, sun=dc.replace(sc.sun, irradiance=(0, 0, 0))),
-                  backend=backend, shade_lod_px=lod)
+                  backend=backend, shade_lod_px=lod, **kw)
     w = sc.camera.resolution[0]
     left, right = slice(0, w // 2), slice(w // 2, w)      # the droplets' halves of the frame
     assert "OCCLUDER_SHADOW" in shadow.extra["defines"]
