@@ -6,8 +6,8 @@
 // (y, log-spaced bins, when the droplets absorb). With the local scene (local_env = screen,
 // probe, trace), what it adds over the environment is integrated on a few points of the disc
 // (FLAT_LOCAL, below); the light between droplets mixes in what droplets met send
-// (medium_flat). The fragment stage then only decides coverage and depth. Included by the vertex stages (the fragment stage reads the result as
-// flat inputs).
+// (medium_flat). The fragment stage then only decides coverage and depth. Included by the
+// vertex stages (the fragment stage reads the result as flat inputs).
 #include "droplet_shading.glsl"
 #ifdef DROPLET_FLAT
 #ifdef INTERDROPLET
