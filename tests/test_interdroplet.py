@@ -180,12 +180,10 @@ def _disc_T2(eta):
     return float(np.sum(w * mu * ref_fresnel(mu, eta)[0] ** 2))
 
 
-@pytest.mark.gl
-@pytest.mark.parametrize("backend", BACKENDS)
-def test_droplets_met_refract_the_occluder_beyond_them(backend, dense):
-    """With local_env = trace, a droplet met (and the cloud's light) refracts what lies beyond
-    it along the ray instead of the sky there: a red wall behind the dense cloud, against
-    float64 (the disc's T^2 times the wall less the sky, per ray and per baked direction)."""
+def _red_wall_behind(dense):
+    """The dense cloud with a red wall behind it (z = -2.5), and float64 of what the local
+    scene adds to a droplet met from c along each of dirs: the disc's T^2 times the wall less
+    the sky, where the ray meets the wall. Returns (scene, model, met, red, T^2, local)."""
     import dataclasses as dc
     from scenes.model import Checker, Plane
     sc0, model, met, _, _ = dense
@@ -195,10 +193,20 @@ def test_droplets_met_refract_the_occluder_beyond_them(backend, dense):
     sc = dc.replace(sc0, occluders=(wall,))
     t2 = _disc_T2(sc.material.ior)
 
-    def local(c, dirs):                      # the wall where a ray from c meets it
+    def local(c, dirs):
         t = (-2.5 - c[2]) / np.where(dirs[:, 2] < 0, dirs[:, 2], -1e-30)
         hit = (dirs[:, 2] < 0) & np.all(np.abs((c + t[:, None] * dirs)[:, :2]) <= 6, axis=1)
         return np.where(hit[:, None], t2 * (red - model.env_rad(dirs)), 0.0)
+    return sc, model, met, red, t2, local
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_droplets_met_refract_the_occluder_beyond_them(backend, dense):
+    """With local_env = trace, a droplet met (and the cloud's light) refracts what lies beyond
+    it along the ray instead of the sky there: a red wall behind the dense cloud, against
+    float64 (the disc's T^2 times the wall less the sky, per ray and per baked direction)."""
+    sc, model, met, red, t2, local = _red_wall_behind(dense)
     aS, T, _ = _field(sc, met, (0.0, 0.0, 0.0), local)
     back = np.array([[0.0, 0.0, -1.0]])
     seen = T * (met(back) + t2 * (red - model.env_rad(back))) + (1 - T) * aS
@@ -221,19 +229,7 @@ def test_droplets_met_refract_the_occluder_beyond_them(backend, dense):
 def test_the_clouds_light_sees_the_occluder_beyond_it(dense):
     """The baked cloud light with local_env = trace: at a cell by the cloud's back face, the
     droplets met toward the red wall refract it (float64 of the bake at that cell centre)."""
-    import dataclasses as dc
-    from scenes.model import Checker, Plane
-    sc0, model, met, _, _ = dense
-    red = np.array([0.9, 0.05, 0.05])
-    wall = Plane(center=(0, 0, -2.5), normal=(0, 0, 1), size=(12, 12),
-                 texture=Checker(a=tuple(red), b=tuple(red), cells=(1, 1)))
-    sc = dc.replace(sc0, occluders=(wall,))
-    t2 = _disc_T2(sc.material.ior)
-
-    def local(c, dirs):
-        t = (-2.5 - c[2]) / np.where(dirs[:, 2] < 0, dirs[:, 2], -1e-30)
-        hit = (dirs[:, 2] < 0) & np.all(np.abs((c + t[:, None] * dirs)[:, :2]) <= 6, axis=1)
-        return np.where(hit[:, None], t2 * (red - model.env_rad(dirs)), 0.0)
+    sc, model, met, red, t2, local = _red_wall_behind(dense)
     _, lo, h, _ = _grid(sc)
     b = GLImpostorBackend()
     b.prepare(sc, b.settings({"interdroplet": "medium", "local_env": "trace",
