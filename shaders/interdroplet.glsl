@@ -67,12 +67,10 @@ vec3 droplet_albedo(float R) {
 
 #if defined(HAS_LOCAL_SCENE) && defined(COMPOSITE_OPAQUE)
 vec3 scene_seen(vec3 origin, vec3 d);     // (droplet_shading.glsl)
-vec3 g_met_T = vec3(-1.0);                // droplet_T's value, once per shader invocation
 
 // The share of a droplet's light that it refracts through from behind: the disc average of
 // T^2 and the absorption along the chord (Gauss for 2 mu dmu), for a droplet of radius R.
 vec3 droplet_T(float R) {
-    if (g_met_T.x >= 0.0) return g_met_T;
     vec3 t = vec3(0.0);
     for (int i = 0; i < 6; ++i) {
         float st = sqrt(1.0 - DISC_MU[i] * DISC_MU[i]) / u_ior;
@@ -83,7 +81,6 @@ vec3 droplet_T(float R) {
         t += vec3(DISC_W[i] * T * T);
 #endif
     }
-    g_met_T = t;
     return t;
 }
 #endif

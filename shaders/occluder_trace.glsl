@@ -9,18 +9,18 @@ uniform sampler2D u_occ_nodes;
 uniform sampler2D u_occ_tris;
 uniform sampler2DArray u_occ_tex;
 uniform int u_occ_nodes_n;
-#define OCC_W 1024
-#define OCC_STACK 32
+#define OCC_W 1024        // texels a row: WIDTH in backends/gl/occluder_trace.py (a
+#define OCC_STACK 32      // textureSize per fetch doubled the traced frame on llvmpipe)
 
 vec4 occ_fetch(sampler2D s, int k) { return texelFetch(s, ivec2(k % OCC_W, k / OCC_W), 0); }
 
-// Nearest hit along o + t d, 0 < t < t_max (both faces); first_hit: stop at the first.
+// Nearest hit along o + t d, t > 0 (both faces); first_hit: stop at the first.
 // Returns the triangle (-1: none) with its t and barycentrics (u, v).
-int occ_trace(vec3 o, vec3 d, float t_max, bool first_hit, out float t_hit, out vec2 bary) {
+int occ_trace(vec3 o, vec3 d, bool first_hit, out float t_hit, out vec2 bary) {
     vec3 inv = 1.0 / mix(d, vec3(1e-30), lessThan(abs(d), vec3(1e-30)));
     int stack[OCC_STACK];
     int sp = 0, hit = -1;
-    t_hit = t_max;
+    t_hit = 1e30;
     bary = vec2(0.0);
     if (u_occ_nodes_n > 0) stack[sp++] = 0;
     while (sp > 0) {
@@ -64,7 +64,7 @@ int occ_trace(vec3 o, vec3 d, float t_max, bool first_hit, out float t_hit, out 
 bool occluder_seen(vec3 o, vec3 d, out vec3 color) {
     float t;
     vec2 b;
-    int i = occ_trace(o, d, 1e30, false, t, b);
+    int i = occ_trace(o, d, false, t, b);
     color = vec3(0.0);
     if (i < 0) return false;
     vec4 t0 = occ_fetch(u_occ_tris, 5 * i), uv01 = occ_fetch(u_occ_tris, 5 * i + 3);
@@ -84,7 +84,7 @@ float g_sun_open = 1.0;         // 0: an occluder is between this droplet and th
 void occluder_shadow_at(vec3 C) {
     float t;
     vec2 b;
-    g_sun_open = occ_trace(C, -u_sun_dir, 1e30, true, t, b) >= 0 ? 0.0 : 1.0;
+    g_sun_open = occ_trace(C, -u_sun_dir, true, t, b) >= 0 ? 0.0 : 1.0;
 }
 #define SUN_OPEN g_sun_open
 #else
