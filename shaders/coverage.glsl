@@ -19,7 +19,10 @@
 #define SHADE_SAMPLES (SHADE_GRID * SHADE_GRID)
 // mid: the centroid's offset from the pixel centre; at[k], wt[k]: SHADE_SAMPLES points of
 // the covered part (a SHADE_GRID x SHADE_GRID Gauss rule in (theta, y)) and their weights
-struct Coverage { float area; vec2 mid; vec2 at[SHADE_SAMPLES]; float wt[SHADE_SAMPLES]; };
+// mask (depth_order = abuffer): which of the pixel's 8 x 8 points, (i + 1/2) / 8 - 1/2 along
+// x and y, bit 8 y + x (x, y = 0..7; rows 4-7 in the second word), lie inside the disc
+struct Coverage { float area; vec2 mid; vec2 at[SHADE_SAMPLES]; float wt[SHADE_SAMPLES];
+                  uvec2 mask; };
 #if SHADE_GRID == 2
 const float SG_X[2] = float[](-0.5773502692, 0.5773502692);
 const float SG_W[2] = float[](1.0, 1.0);
@@ -49,14 +52,30 @@ vec2 gnomonic(vec3 dir, vec3 a, vec3 e1, vec3 e2) {
     return vec2(dot(dir, e1), dot(dir, e2)) / dot(dir, a);
 }
 
+// Row j of the 8 x 8 mask: the ellipse's x-interval at the row's y (the roots of its
+// quadratic in x), and the run of points inside it; straight-line code, 8 square roots rather
+// than 64 tests (a loop with a branch cost a SIMD rasteriser a third of the droplet pass).
+uint mask_row(vec2 p0, vec2 px, vec2 py, float m00, int j) {
+    vec2 row = p0 + py * ((float(j) + 0.5) / 8.0 - 0.5);
+    float B = dot(px, row);
+    float disc = B * B - m00 * (dot(row, row) - 1.0);
+    float hw = sqrt(max(disc, 0.0)) / m00, xc = -B / m00;
+    // point i sits at x = (i + 1/2) / 8 - 1/2: the first and last inside (xc -+ hw)
+    float i0 = clamp(ceil(8.0 * (xc - hw) + 3.5), 0.0, 8.0);
+    float i1 = clamp(floor(8.0 * (xc + hw) + 3.5), -1.0, 7.0);
+    uint run = ((2u << uint(max(i1, 0.0))) - 1u) & ~((1u << uint(i0)) - 1u);
+    return disc > 0.0 && i0 <= i1 ? run : 0u;
+}
+
 Coverage pixel_coverage(vec2 frag, vec3 C, float R, vec3 eye) {
     Coverage cv;
     cv.area = 0.0;
     cv.mid = vec2(0.0);
+    cv.mask = uvec2(0u);
     for (int k = 0; k < SHADE_SAMPLES; ++k) { cv.at[k] = vec2(0.0); cv.wt[k] = 1.0 / float(SHADE_SAMPLES); }
     vec3 oc = C - eye;
     float D = length(oc);
-    if (D <= R) { cv.area = 1.0; return cv; }             // the eye inside the droplet
+    if (D <= R) { cv.area = 1.0; cv.mask = uvec2(~0u); return cv; }   // the eye inside it
     vec3 a = oc / D;
     vec3 e1, e2;
     basis_around(a, e1, e2);
@@ -94,6 +113,18 @@ Coverage pixel_coverage(vec2 frag, vec3 C, float R, vec3 eye) {
     }
     cv.area = clamp(area, 0.0, 1.0);
     cv.mid = area > 0.0 ? moment / area : vec2(0.0);
+#ifdef ABUFFER
+    uint m_lo = 0u, m_hi = 0u;
+    for (int j = 0; j < 4; ++j) {
+        vec2 r0 = p0 + py * ((float(j) + 0.5) / 8.0 - 0.5), r1 = r0 + 0.5 * py;
+        for (int i = 0; i < 8; ++i) {
+            vec2 q0 = r0 + px * ((float(i) + 0.5) / 8.0 - 0.5), q1 = q0 + (r1 - r0);
+            m_lo |= uint(dot(q0, q0) < 1.0) << uint(8 * j + i);
+            m_hi |= uint(dot(q1, q1) < 1.0) << uint(8 * j + i);
+        }
+    }
+    cv.mask = uvec2(m_lo, m_hi);
+#endif
 #if SHADE_GRID > 1
     float total = 0.0;
     for (int j = 0; j < SHADE_GRID; ++j) {

@@ -4,6 +4,7 @@
 #include "droplet_shading.glsl"
 #include "ray_sphere.glsl"
 #include "coverage.glsl"
+#include "abuffer.glsl"
 in vec3 f_pos;
 flat in vec4 f_droplet;
 flat in uint f_id;
@@ -55,6 +56,10 @@ void main() {
 #else
     DropletShade s = shade_covered(cv, gl_FragCoord.xy, f_droplet.xyz, f_droplet.w, u_eye);
 #endif
+#ifdef ABUFFER
+    abuffer_insert(px, z, cv.area, cv.mask, s.color, s.transmit);
+    discard;             // the node is the output (stores made before a discard stay)
+#endif
     // premultiplied: the uncovered part of the pixel passes what lies behind
     o_color = vec4(cv.area * s.color, cv.area);
 #ifndef COMPOSITE_OPAQUE
@@ -88,6 +93,10 @@ void main() {
     if (t > 0.0) P = u_eye + t * dir;
 #endif
     DropletShade s = shade_droplet(P, f_droplet.xyz, f_droplet.w, u_eye);
+#endif
+#ifdef ABUFFER
+    abuffer_insert(px, gl_FragCoord.z, 1.0, uvec2(~0u), s.color, s.transmit);
+    discard;
 #endif
     o_color = vec4(s.color, 1.0);
 #ifndef COMPOSITE_OPAQUE

@@ -6,6 +6,7 @@
 #include "droplet_shading.glsl"
 #include "ray_sphere.glsl"
 #include "coverage.glsl"
+#include "abuffer.glsl"
 #if !defined(DROPLET_FLAT) || defined(COVERAGE_ANALYTIC)
 #define EXACT_DEPTH
 layout(depth_greater) out float gl_FragDepth;
@@ -71,6 +72,10 @@ void main() {
 #else
     DropletShade s = shade_covered(cv, gl_FragCoord.xy, f_droplet.xyz, R, u_eye);
 #endif
+#ifdef ABUFFER
+    abuffer_insert(px, z, cv.area, cv.mask, s.color, s.transmit);
+    discard;             // the node is the output (stores made before a discard stay)
+#endif
     // premultiplied: the uncovered part of the pixel passes what lies behind
     o_color = vec4(cv.area * s.color, cv.area);
 #ifndef COMPOSITE_OPAQUE
@@ -81,6 +86,10 @@ void main() {
     DropletShade s = DropletShade(f_flat_color, f_flat_transmit);
 #else
     DropletShade s = shade_droplet(P, f_droplet.xyz, R, u_eye);
+#endif
+#ifdef ABUFFER
+    abuffer_insert(px, z, 1.0, uvec2(~0u), s.color, s.transmit);
+    discard;
 #endif
     o_color = vec4(s.color, 1.0);
 #ifndef COMPOSITE_OPAQUE

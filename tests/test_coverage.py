@@ -91,9 +91,11 @@ def test_partial_coverage_shows_the_droplet_behind(backend):
 def test_hard_cases_stay_finite(backend, case):
     scene = generate("hard-cases", seed=0, resolution=(96, 54), params={"case": case})
     for composite in ("opaque", "transmit"):
-        fr = render(scene, backend=backend, coverage="analytic", composite=composite)
-        assert np.isfinite(fr.image).all() and np.isfinite(fr.coverage).all(), composite
-        assert fr.coverage.min() >= 0 and fr.coverage.max() <= 1 + 1e-6
+        for order in ("peel", "abuffer"):
+            fr = render(scene, backend=backend, coverage="analytic", composite=composite,
+                        depth_order=order)
+            assert np.isfinite(fr.image).all() and np.isfinite(fr.coverage).all(), composite
+            assert fr.coverage.min() >= 0 and fr.coverage.max() <= 1 + 1e-6
 
 
 @pytest.mark.parametrize("backend", BACKENDS)

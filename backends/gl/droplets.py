@@ -23,6 +23,7 @@ from ..base import Backend, Frame, Option
 from . import (OpaqueScene, Timer, bind, camera_uniforms, compute, create_context,
                device_string, egl_device_env, frustum_uniform, inv_view_proj, program,
                read_rgba, set_uniforms)
+from .abuffer import ABuffer
 from .culling import FORMAT, MODES, STAGES, Culler, droplet_records
 from .env_table import SYMMETRIC, EnvTable
 from .lod import projected_radius_px
@@ -90,6 +91,13 @@ class GLDropletBackend(Backend):
     options = {
         "peel_layers": Option(4, "depth-peeling layers K (stops early when a layer is empty)",
                               int, lo=1, hi=64),
+        "depth_order": Option("peel", "how a pixel finds the droplets behind its front one "
+                              "(partial coverage, transmit): 'peel' (peel_layers depth-peeling "
+                              "passes, Everitt) or 'abuffer' (one pass storing every droplet "
+                              "fragment in per-pixel lists, sorted and composed in the "
+                              "resolve; with coverage = analytic each carries an 8 x 8 "
+                              "coverage mask, Carpenter's A-buffer)", str,
+                              choices=("peel", "abuffer")),
         # the ground truth decides: 'opaque' matched it better (see the README)
         "composite": Option("opaque", "droplet over what lies behind: 'opaque' (refracted "
                             "cubemap, the paper) or 'transmit' (Fresnel transmission x "
@@ -234,8 +242,10 @@ class GLDropletBackend(Backend):
                                          and settings["sun_shadow"] == "occluders"),
                      "ADAPTIVE_PEEL": settings["peel_epsilon"] > 0,
                      "INTERDROPLET": settings["interdroplet"] == "medium",
-                     # the droplet index per texel is read only by the cascade
-                     "WRITE_ID": settings["culling"] == "cascade",
+                     "ABUFFER": settings["depth_order"] == "abuffer",
+                     # the droplet index per texel is read only by the cascade's peel layers
+                     "WRITE_ID": (settings["culling"] == "cascade"
+                                  and settings["depth_order"] == "peel"),
                      "SHADE_GRID": ({1: None, 4: 2, 9: 3}[settings["shade_samples"]]
                                     if settings["coverage"] == "analytic" else None),
                      **self.defines(settings)}
@@ -286,6 +296,11 @@ class GLDropletBackend(Backend):
                                            "COMPOSITE_OPAQUE": opaque},
                                      vertex_shader="fullscreen.vert",
                                      fragment_shader="resolve.frag") for acc in (False, True)}
+        if self.defs["ABUFFER"]:         # its lists' resolve replaces both
+            self.resolve = {None: program(ctx, {"SS": settings["supersample"],
+                                                "COMPOSITE_OPAQUE": opaque},
+                                          vertex_shader="fullscreen.vert",
+                                          fragment_shader="abuffer_resolve.frag")}
         self.compose_vao = {first: ctx.vertex_array(p, []) for first, p in self.compose.items()}
         self.resolve_vao = {acc: ctx.vertex_array(p, []) for acc, p in self.resolve.items()}
         self._vaos = {}
@@ -378,6 +393,11 @@ class GLDropletBackend(Backend):
 
         self.layers = [layer(), layer()]
         self.accs = [accum(), accum()]
+        self.abuffer = None
+        if self.defs["ABUFFER"]:
+            self.abuffer = ABuffer(ctx, size, self.defs["COMPOSITE_OPAQUE"])
+            progs = [p for g in self.groups_ for p in g.progs] + list(self.resolve.values())
+            set_uniforms(progs, self.abuffer.uniforms())
         self.out_tex = ctx.texture(self.out_size, 4, dtype="f4")
         self.out_cov = ctx.texture(self.out_size, 1, dtype="f4")
         self.out_fbo = ctx.framebuffer([self.out_tex, self.out_cov])
@@ -439,6 +459,14 @@ class GLDropletBackend(Backend):
             return frame
 
     def _render(self) -> Frame:
+        frame = self._draw_frame()
+        # a frame whose A-buffer overflowed is drawn again with room for it (the first frame,
+        # a warm-up one, where the scene does not change)
+        while self.abuffer is not None and self.abuffer.grow():
+            frame = self._draw_frame()
+        return frame
+
+    def _draw_frame(self) -> Frame:
         timer = Timer(self.ctx)
         self.opaque.draw()
         timer.lap("opaque")
@@ -455,6 +483,8 @@ class GLDropletBackend(Backend):
         # whole image (partial coverage shows the layers behind through the rest)
         layers = self.s["peel_layers"] if (self.s["composite"] == "transmit" or
                                            self.s["coverage"] == "analytic") else 1
+        if self.abuffer is not None:     # one pass stores every layer
+            layers = 1
         for k in range(layers):
             if k > 0 and cascade:
                 draws = self._cull_layer(k, draws, acc, timer)
@@ -479,7 +509,8 @@ class GLDropletBackend(Backend):
                   "surface_crossing": self.crossing, **self.extra_counts(),
                   "primitives_layer0": prims[0] if prims else 0, "layers_used": used,
                   "samples_per_layer": samples, "primitives_per_layer": prims,
-                  "groups": {g.name: len(g.ids) for g in self.groups_}}
+                  "groups": {g.name: len(g.ids) for g in self.groups_},
+                  **(self.abuffer.counts() if self.abuffer is not None else {})}
         return Frame(img, timer.stages, counts, self.device, coverage=coverage,
                      extra={"defines": self.defines_used})
 
@@ -540,9 +571,15 @@ class GLDropletBackend(Backend):
         ctx, layer = self.ctx, self.layers[k % 2]
         layer.fbo.use()
         ctx.viewport = (0, 0, *self.size)
-        layer.fbo.clear(0, 0, 0, 0, depth=1.0)
-        ctx.enable(moderngl.DEPTH_TEST | moderngl.PROGRAM_POINT_SIZE)
+        if self.abuffer is None:         # (the A-buffer's pass writes no target)
+            layer.fbo.clear(0, 0, 0, 0, depth=1.0)
+        # the A-buffer keeps every fragment: no depth test (the shaders test the opaque depth)
+        ctx.enable(moderngl.PROGRAM_POINT_SIZE if self.abuffer is not None else
+                   moderngl.DEPTH_TEST | moderngl.PROGRAM_POINT_SIZE)
         ctx.depth_func = "<"
+        if self.abuffer is not None:
+            ctx.memory_barrier()         # the last resolve's cleared heads
+            self.abuffer.begin([g.progs[0] for g in self.groups_])
         bind({"opaque_depth": self.opaque.depth, "opaque_color": self.opaque.color})
         if self.probe is not None:
             bind({"probe": self.probe.texture})
@@ -604,8 +641,11 @@ class GLDropletBackend(Backend):
               "opaque_color": self.opaque.color})
         if acc is not None:
             bind({"acc_color": acc.color, "acc_transmit": acc.transmit})
-        self.resolve[acc is not None]["u_out_rows"].value = self.out_size[1]
-        self.resolve_vao[acc is not None].render(moderngl.TRIANGLES, vertices=3)
+        key = None if self.abuffer is not None else acc is not None
+        if self.abuffer is not None:
+            self.ctx.memory_barrier()    # the droplet pass's nodes
+        self.resolve[key]["u_out_rows"].value = self.out_size[1]
+        self.resolve_vao[key].render(moderngl.TRIANGLES, vertices=3)
         return read_rgba(self.out_fbo, self.out_size)
 
     def close(self) -> None:
