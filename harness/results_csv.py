@@ -11,7 +11,8 @@ from pathlib import Path
 from . import output
 
 TIMINGS = ("frame_ms", "frame_ms_iqr", "prepare_ms", "droplets_per_s", "peak_rss_mib")
-COUNTS = ("droplets", "primitives", "layers_used")
+# abuffer_dropped: fragments a full A-buffer could not keep (the image lacks them)
+COUNTS = ("droplets", "primitives", "layers_used", "abuffer_dropped")
 
 
 def _scalar(v) -> bool:

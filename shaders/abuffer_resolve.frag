@@ -15,8 +15,11 @@ uniform int u_out_rows;
 #ifndef SS
 #define SS 1
 #endif
-// the nearest nodes a pixel keeps (the farther ones of a longer list are dropped)
-#define ABUF_DEPTH 16
+// the nearest nodes a pixel composes (a longer list's farther ones are left out); the host
+// sets it (abuffer.DEPTH)
+#ifndef ABUF_DEPTH
+#define ABUF_DEPTH 32
+#endif
 
 void main() {
     ivec2 out_px = ivec2(gl_FragCoord.xy);
@@ -41,6 +44,7 @@ void main() {
             float z_last = -1.0;
             uint last = 0u;
             int length = 0;                      // the list's, counted on the first walk
+            int taken = 0;
             for (int k = 0; k < ABUF_DEPTH && (k == 0 || k < length); ++k) {
                 uint best = 0u;
                 float z_best = 2.0;
@@ -67,14 +71,20 @@ void main() {
                 c += f * col.rgb;
                 covered += f;
                 open &= ~mask;
+                ++taken;
+                // every mask point covered: a node behind shows nothing (share 0)
+                if (open == uvec2(0u) || covered >= 1.0) break;
 #else
                 vec3 t = uintBitsToFloat(abuf_node[node + 2u].xyz);
                 c += tau * col.a * col.rgb;
                 tau *= 1.0 - col.a + col.a * t;
                 covered += col.a - covered * col.a;
+                ++taken;
 #endif
             }
-            if (length > ABUF_DEPTH) atomicAdd(abuf_deep, uint(length - ABUF_DEPTH));
+            // nodes left out while the pixel could still show them
+            if (taken == ABUF_DEPTH && length > ABUF_DEPTH)
+                atomicAdd(abuf_deep, uint(length - ABUF_DEPTH));
 #ifdef COMPOSITE_OPAQUE
             sum += c + (1.0 - covered) * texelFetch(u_opaque_color, p, 0).rgb;
 #else

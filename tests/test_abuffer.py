@@ -13,7 +13,7 @@ from backends.gl_impostor import GLImpostorBackend
 from backends.gl_tess import GLTessBackend
 from scenes import Camera, Droplets
 from scenes.generators import generate
-from tests.gl_helpers import render, single
+from tests.gl_helpers import CULLING_MODES, render, single
 
 pytestmark = pytest.mark.gl
 BACKENDS = [GLTessBackend, GLImpostorBackend]
@@ -31,14 +31,12 @@ def spray():
 def test_it_is_every_peel_layer_where_coverage_composes_independently(backend, spray,
                                                                       coverage, composite):
     s = dict(coverage=coverage, composite=composite)
-    # the resolve keeps a pixel's nearest 16 nodes, as 16 peel layers keep its nearest 16
-    peel = render(spray, backend=backend, peel_layers=16, **s)
+    peel = render(spray, backend=backend, peel_layers=64, **s)
     ab = render(spray, backend=backend, depth_order="abuffer", **s)
     assert ab.counts["abuffer_dropped"] == 0 and ab.counts["layers_used"] == 1
+    assert peel.counts["layers_used"] < abuffer.DEPTH and ab.counts["abuffer_beyond_depth"] == 0
     if composite == "transmit":
         assert peel.counts["layers_used"] >= 2          # the lists do hold several layers
-    if coverage == "analytic":                          # some pixels have more than 16
-        assert ab.counts["abuffer_beyond_depth"] > 0
     # float32 rounding of another order of operations
     np.testing.assert_allclose(ab.image, peel.image, rtol=1e-4, atol=1e-6)
     np.testing.assert_allclose(ab.coverage, peel.coverage, rtol=1e-4, atol=1e-6)
@@ -63,6 +61,19 @@ def _row(r_px, offsets_px, depth_scale=None):
         centres.append(eye + f * (c - eye))
         radii.append(f * R)
     return dc.replace(single((0, 0, 0), R, cam=cam), droplets=Droplets(centres, radii))
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_a_shallow_resolve_is_the_peel_layers_as_deep_and_counts_the_rest(backend, spray,
+                                                                          monkeypatch):
+    """The resolve composes a pixel's nearest DEPTH nodes, as DEPTH peel layers show its
+    nearest DEPTH fragments; the nodes it left out are counted."""
+    monkeypatch.setattr(abuffer, "DEPTH", 3)
+    s = dict(coverage="analytic", composite="transmit")
+    peel = render(spray, backend=backend, peel_layers=3, **s)
+    ab = render(spray, backend=backend, depth_order="abuffer", **s)
+    np.testing.assert_allclose(ab.image, peel.image, rtol=1e-4, atol=1e-6)
+    assert ab.counts["abuffer_beyond_depth"] > 0
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
@@ -112,3 +123,16 @@ def test_a_full_abuffer_counts_what_it_dropped(spray, monkeypatch):
     assert np.isfinite(fr.image).all()
     assert 0 < fr.coverage.sum() < render(spray, backend=GLImpostorBackend,
                                           coverage="analytic").coverage.sum()
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("culling", CULLING_MODES)
+@pytest.mark.parametrize("stage", ["feedback", "compute"])
+def test_culling_leaves_the_abuffer_image_as_it_was(backend, spray, culling, stage):
+    """Culling keeps every droplet a pixel shows (the compute stage in another order: the
+    resolve's order is by depth, ties by node, so the image is the same)."""
+    s = dict(coverage="analytic", depth_order="abuffer")
+    want = render(spray, backend=backend, **s)
+    got = render(spray, backend=backend, culling=culling, cull_stage=stage, **s)
+    assert got.counts["culling_passes"][0]["culled"] > 0
+    np.testing.assert_allclose(got.image, want.image, rtol=1e-5, atol=1e-7)

@@ -1,15 +1,18 @@
-"""depth_order = abuffer: per-pixel lists of droplet fragments (shaders/abuffer.glsl), sorted
-and composed in shaders/abuffer_resolve.frag, so that one droplet pass shows every droplet a
+"""depth_order = abuffer: per-pixel lists of droplet fragments (shaders/abuffer.glsl), composed
+nearest first in shaders/abuffer_resolve.frag, so that one droplet pass shows every droplet a
 pixel sees instead of one depth-peeling pass per layer.
 
 The node store starts at NODES_PER_PIXEL per sample pixel and grows to what a frame counted
 (the frame is then drawn again), up to the device's largest storage block; what still does
-not fit is dropped, and counted in the frame's counts (`abuffer_dropped`)."""
+not fit is dropped, and counted in the frame's counts (`abuffer_dropped`), as are the nodes
+beyond a pixel's nearest DEPTH that the resolve leaves out while the pixel could still show
+them (`abuffer_beyond_depth`)."""
 from __future__ import annotations
 
 import numpy as np
 
 NODES_PER_PIXEL = 4
+DEPTH = 32                               # nodes a pixel composes, nearest first
 MAX_NODES = 2**31                        # and the device's largest storage block
 HEADS, NODES, COUNT = 4, 5, 6            # storage bindings (abuffer.glsl)
 

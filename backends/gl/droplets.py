@@ -23,6 +23,7 @@ from ..base import Backend, Frame, Option
 from . import (OpaqueScene, Timer, bind, camera_uniforms, compute, create_context,
                device_string, egl_device_env, frustum_uniform, inv_view_proj, program,
                read_rgba, set_uniforms)
+from . import abuffer as abuffer_lib
 from .abuffer import ABuffer
 from .culling import FORMAT, MODES, STAGES, Culler, droplet_records
 from .env_table import SYMMETRIC, EnvTable
@@ -298,7 +299,8 @@ class GLDropletBackend(Backend):
                                      fragment_shader="resolve.frag") for acc in (False, True)}
         if self.defs["ABUFFER"]:         # its lists' resolve replaces both
             self.resolve = {None: program(ctx, {"SS": settings["supersample"],
-                                                "COMPOSITE_OPAQUE": opaque},
+                                                "COMPOSITE_OPAQUE": opaque,
+                                                "ABUF_DEPTH": abuffer_lib.DEPTH},
                                           vertex_shader="fullscreen.vert",
                                           fragment_shader="abuffer_resolve.frag")}
         self.compose_vao = {first: ctx.vertex_array(p, []) for first, p in self.compose.items()}

@@ -98,6 +98,9 @@ def test_gl(benchmark, backend, scene_name, size, culling):
     pytest.param({"shade_lod_px": 0, "local_env": "trace", "sun_shadow": "occluders"},
                  id="sprite-trace"),
     pytest.param({"shade_lod_px": 4, "shade_lod_env": "pixel"}, id="sprite-lod4-envpixel"),
+    pytest.param({"coverage": "analytic"}, id="sprite-analytic"),
+    pytest.param({"coverage": "analytic", "depth_order": "abuffer"},
+                 id="sprite-analytic-abuffer"),
     pytest.param({"shade_lod_px": 4}, id="sprite-lod4"),
     pytest.param({"shade_lod_px": 4, "culling": "cascade"}, id="sprite-lod4-cascade"),
     pytest.param({"shade_lod_px": 4, "culling": "cascade", "cull_stage": "compute"},
@@ -107,7 +110,9 @@ def test_impostor_speed(benchmark, size, variant):
     """#17's configurations at 1280x720 on tire spray, the default composite: the geometry
     shader against the point sprite (the paper's full model, shade_lod_px=0), the defaults,
     the shading level of detail (the environment per pixel, or per droplet from its
-    table: the default), and the exact local scene per pixel (#15's accuracy front)."""
+    table: the default), the exact local scene per pixel (#15's accuracy front), and
+    analytic coverage through the peel layers or the A-buffer (#15: its price against the
+    defaults)."""
     scene = generate("tire-spray", size, 0, resolution=(1280, 720))
     _bench(benchmark, "gl-impostor", scene, variant)
 
