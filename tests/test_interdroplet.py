@@ -279,6 +279,8 @@ def test_hard_cases_finite_with_the_medium(case):
     scene = generate("hard-cases", 40, 0, params={"case": case})
     for backend in BACKENDS:
         for lod in (0, 1000):                                  # per pixel, per droplet
+            # per pixel with analytic coverage in the A-buffer
+            more = dict(coverage="analytic", depth_order="abuffer") if lod == 0 else {}
             fr = render(scene, backend=backend, interdroplet="medium", shade_lod_px=lod,
-                        local_env="probe+screen", composite="transmit", probe_size=32)
+                        local_env="probe+screen", composite="transmit", probe_size=32, **more)
             assert np.isfinite(fr.image).all() and fr.image.min() >= 0, (backend, lod)

@@ -59,6 +59,9 @@ def test_hard_cases_stay_finite_with_every_setting(backend, case):
     for coverage in ("raster", "analytic"):
         for composite in ("opaque", "transmit"):
             for local in ("probe+screen", "trace"):
+                # both depth orders, without doubling the renders: the A-buffer with trace
+                order = "abuffer" if local == "trace" else "peel"
                 fr = render(scene, backend=backend, local_env=local, coverage=coverage,
-                            composite=composite, probe_size=32, sun_shadow="occluders")
+                            composite=composite, probe_size=32, sun_shadow="occluders",
+                            depth_order=order)
                 assert np.isfinite(fr.image).all(), (coverage, composite, local)
