@@ -52,21 +52,6 @@ vec2 gnomonic(vec3 dir, vec3 a, vec3 e1, vec3 e2) {
     return vec2(dot(dir, e1), dot(dir, e2)) / dot(dir, a);
 }
 
-// Row j of the 8 x 8 mask: the ellipse's x-interval at the row's y (the roots of its
-// quadratic in x), and the run of points inside it; straight-line code, 8 square roots rather
-// than 64 tests (a loop with a branch cost a SIMD rasteriser a third of the droplet pass).
-uint mask_row(vec2 p0, vec2 px, vec2 py, float m00, int j) {
-    vec2 row = p0 + py * ((float(j) + 0.5) / 8.0 - 0.5);
-    float B = dot(px, row);
-    float disc = B * B - m00 * (dot(row, row) - 1.0);
-    float hw = sqrt(max(disc, 0.0)) / m00, xc = -B / m00;
-    // point i sits at x = (i + 1/2) / 8 - 1/2: the first and last inside (xc -+ hw)
-    float i0 = clamp(ceil(8.0 * (xc - hw) + 3.5), 0.0, 8.0);
-    float i1 = clamp(floor(8.0 * (xc + hw) + 3.5), -1.0, 7.0);
-    uint run = ((2u << uint(max(i1, 0.0))) - 1u) & ~((1u << uint(i0)) - 1u);
-    return disc > 0.0 && i0 <= i1 ? run : 0u;
-}
-
 Coverage pixel_coverage(vec2 frag, vec3 C, float R, vec3 eye) {
     Coverage cv;
     cv.area = 0.0;
@@ -114,6 +99,8 @@ Coverage pixel_coverage(vec2 frag, vec3 C, float R, vec3 eye) {
     cv.area = clamp(area, 0.0, 1.0);
     cv.mid = area > 0.0 ? moment / area : vec2(0.0);
 #ifdef ABUFFER
+    // the 64 points tested without a branch (a loop with one, setting bits of a component
+    // picked at run time, cost a SIMD rasteriser a third of the droplet pass)
     uint m_lo = 0u, m_hi = 0u;
     for (int j = 0; j < 4; ++j) {
         vec2 r0 = p0 + py * ((float(j) + 0.5) / 8.0 - 0.5), r1 = r0 + 0.5 * py;
