@@ -2,7 +2,9 @@
 the resolve. Where coverage composes as independent (transmit, raster) it is the depth
 peeling of every layer; with analytic coverage its 8 x 8 masks make droplets that cover the
 same part of a pixel hide each other there (float64 references: the exact disc areas)."""
+import csv
 import dataclasses as dc
+import json
 import math
 
 import numpy as np
@@ -13,6 +15,7 @@ from backends.gl_impostor import GLImpostorBackend
 from backends.gl_tess import GLTessBackend
 from scenes import Camera, Droplets
 from scenes.generators import generate
+from tests.conftest import run_cli
 from tests.gl_helpers import CULLING_MODES, render, single
 
 pytestmark = pytest.mark.gl
@@ -136,3 +139,17 @@ def test_culling_leaves_the_abuffer_image_as_it_was(backend, spray, culling, sta
     got = render(spray, backend=backend, culling=culling, cull_stage=stage, **s)
     assert got.counts["culling_passes"][0]["culled"] > 0
     np.testing.assert_allclose(got.image, want.image, rtol=1e-5, atol=1e-7)
+
+
+def test_the_abuffer_through_the_cli(tmp_path):
+    """What a user types: the run's record names the A-buffer's define and counts, and
+    results.csv says nothing was dropped."""
+    p = run_cli("run", "tire-spray", "--particles", 300, "--resolution", "160x90",
+                "--backend", "gl-impostor", "--set", "depth_order=abuffer",
+                "--set", "coverage=analytic", "--no-gt", "--results", tmp_path, "--quiet")
+    assert p.returncode == 0, p.stderr
+    run = json.loads(next(tmp_path.glob("*/gl-impostor/run.json")).read_text())
+    assert "ABUFFER" in run["frame_extra"]["defines"]
+    assert run["counts"]["abuffer_fragments"] > 0 and run["counts"]["abuffer_dropped"] == 0
+    row = next(csv.DictReader(next(tmp_path.glob("*/results.csv")).open()))
+    assert row["count.abuffer_dropped"] == "0"
