@@ -46,10 +46,6 @@ class ABuffer:
             if "u_abuf_capacity" in prog:
                 prog["u_abuf_capacity"].value = self.capacity
 
-    def fragments(self) -> int:
-        """Droplet fragments the last pass counted (stored or not)."""
-        return int(np.frombuffer(self.count.read(), np.uint32)[0])
-
     def counts(self) -> dict:
         """The last frame's fragments, those the store had no room for, and those beyond
         the nearest ABUF_DEPTH of their pixel (left out by the resolve)."""
@@ -57,10 +53,9 @@ class ABuffer:
         return {"abuffer_fragments": n, "abuffer_dropped": max(n - self.capacity, 0),
                 "abuffer_beyond_depth": deep}
 
-    def grow(self) -> bool:
-        """After a pass that counted more fragments than fit: room for them (and a quarter
-        more); False when the store is already as large as the device allows."""
-        n = self.fragments()
+    def grow(self, n: int) -> bool:
+        """After a pass that counted n fragments, more than fit: room for them (and a quarter
+        more); False when they fit or the store is already as large as the device allows."""
         if n <= self.capacity or self.capacity >= self.max_nodes:
             return False
         self._reserve(n + n // 4)
@@ -68,7 +63,3 @@ class ABuffer:
 
     def uniforms(self) -> dict:
         return {"u_abuf_width": self.size[0]}
-
-    def release(self):
-        for b in (self.heads, self.count, self.nodes):
-            b.release()

@@ -292,17 +292,20 @@ class GLDropletBackend(Backend):
                                        vertex_shader="fullscreen.vert",
                                        fragment_shader="compose.frag")
                         for first in (False, True)}
-        # with / without layers accumulated before the last
-        self.resolve = {acc: program(ctx, {"SS": settings["supersample"], "HAS_ACC": acc,
-                                           "COMPOSITE_OPAQUE": opaque},
-                                     vertex_shader="fullscreen.vert",
-                                     fragment_shader="resolve.frag") for acc in (False, True)}
-        if self.defs["ABUFFER"]:         # its lists' resolve replaces both
-            self.resolve = {None: program(ctx, {"SS": settings["supersample"],
-                                                "COMPOSITE_OPAQUE": opaque,
-                                                "ABUF_DEPTH": abuffer_lib.DEPTH},
-                                          vertex_shader="fullscreen.vert",
-                                          fragment_shader="abuffer_resolve.frag")}
+        # with / without layers accumulated before the last; the A-buffer's one pass has
+        # nothing accumulated, and its lists' resolve
+        if self.defs["ABUFFER"]:
+            self.resolve = {False: program(ctx, {"SS": settings["supersample"],
+                                                 "COMPOSITE_OPAQUE": opaque,
+                                                 "ABUF_DEPTH": abuffer_lib.DEPTH},
+                                           vertex_shader="fullscreen.vert",
+                                           fragment_shader="abuffer_resolve.frag")}
+        else:
+            self.resolve = {acc: program(ctx, {"SS": settings["supersample"], "HAS_ACC": acc,
+                                               "COMPOSITE_OPAQUE": opaque},
+                                         vertex_shader="fullscreen.vert",
+                                         fragment_shader="resolve.frag")
+                            for acc in (False, True)}
         self.compose_vao = {first: ctx.vertex_array(p, []) for first, p in self.compose.items()}
         self.resolve_vao = {acc: ctx.vertex_array(p, []) for acc, p in self.resolve.items()}
         self._vaos = {}
@@ -464,7 +467,7 @@ class GLDropletBackend(Backend):
         frame = self._draw_frame()
         # a frame whose A-buffer overflowed is drawn again with room for it (the first frame,
         # a warm-up one, where the scene does not change)
-        while self.abuffer is not None and self.abuffer.grow():
+        while self.abuffer is not None and self.abuffer.grow(frame.counts["abuffer_fragments"]):
             frame = self._draw_frame()
         return frame
 
@@ -643,11 +646,10 @@ class GLDropletBackend(Backend):
               "opaque_color": self.opaque.color})
         if acc is not None:
             bind({"acc_color": acc.color, "acc_transmit": acc.transmit})
-        key = None if self.abuffer is not None else acc is not None
         if self.abuffer is not None:
             self.ctx.memory_barrier()    # the droplet pass's nodes
-        self.resolve[key]["u_out_rows"].value = self.out_size[1]
-        self.resolve_vao[key].render(moderngl.TRIANGLES, vertices=3)
+        self.resolve[acc is not None]["u_out_rows"].value = self.out_size[1]
+        self.resolve_vao[acc is not None].render(moderngl.TRIANGLES, vertices=3)
         return read_rgba(self.out_fbo, self.out_size)
 
     def close(self) -> None:
