@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from scenes import InputError
-from . import output
+from . import floor as floormod, output
 from .converge import DEFAULTS as CONVERGE
 from .isolate import TIMEOUT_S
 
@@ -319,6 +319,8 @@ def _entry_lines(point) -> list[str]:
             room = (floor.get("ssim_cov") or 0) - (null.get("ssim_cov") or 0)
             if null and floor and room < LOW_HEADROOM:
                 acc += f" [low headroom {room:.3f}: the reference barely tells droplets from none]"
+            if floor.get("converges") is False:
+                acc += f" [{floormod.NOT_CONVERGING}]"
         else:
             acc = "no ground truth"
         lines.append(f"{n:12s} {e['frame_ms']:9.1f} ms/frame  {acc}  {e['device']}")

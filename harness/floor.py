@@ -18,7 +18,10 @@ spray 10^3 without the sun, within 0.01. Not valid where sub-pixel sun glints do
 noise (tire spray with the sun): there D grows again with spp (each extra sample may catch a
 glint that saturates the tone map) until glints resolve, so no fit to a few shards
 extrapolates, and no longer reference stands in for the truth either (measured: a 128-spp GT
-against a 1152-spp one scored 0.951, predicted 0.985)."""
+against a 1152-spp one scored 0.951, predicted 0.985; two GTs of 1024, 2048, 4096 and 8192 spp
+of tire spray 10^4 agreed at 0.870, 0.854, 0.843 and 0.837). A GT of shards says so: `converges` is
+False where the defect does not fall as its groups hold more samples; the floor, and every
+score normalised by it, is then not a measurement."""
 from __future__ import annotations
 
 import numpy as np
@@ -26,6 +29,9 @@ import numpy as np
 from . import converge, droplet_metrics as dm
 
 DEFECTS = ("ssim_cov", "ssim_covered", "flip_cov")
+NOT_CONVERGING = ("the GT's shards agree less as they hold more samples (sub-pixel glints that "
+                  "do not resolve at this spp): its floor and the normalised scores are not "
+                  "measurements")
 MAX_SPLITS = 16        # group-size pairs per draw (an SSIM of the frame each: 0.1 s at 640x360)
 DRAWS = 2              # random partitions per pair
 FLIP_SPLITS = 6        # FLIP is 5x dearer: fewer pairs, one draw
@@ -83,6 +89,15 @@ def fit(obs) -> tuple[float, float]:
     return float(a), float(g)
 
 
+def falls_with_samples(obs) -> bool | None:
+    """Whether the defect falls as the groups hold more samples (rises with u), as it does
+    for a reference that converges; None with a single group size (two seeds)."""
+    u = np.array([1 / p + 1 / q for p, q, _ in obs])
+    if len(set(u.round(12))) < 2:
+        return None
+    return bool(np.polyfit(u, np.array([d for _, _, d in obs]), 1)[0] > 0)
+
+
 def defect(f: dict, u: float) -> float:
     """The fitted defect at u = 1/p + 1/q (1/R against the truth)."""
     return f["alpha"] * u / (1 + f["gamma"] * u)
@@ -90,7 +105,8 @@ def defect(f: dict, u: float) -> float:
 
 def predicted_floor(shards, coverage, kind="mean", ref_shards=None, with_flip=True) -> dict:
     """The scores the estimate of `ref_shards` shards (default all of them) would get against
-    the truth: {'ssim_cov': .., 'ssim_covered': .., 'flip_cov': .., 'fit': {...}}."""
+    the truth: {'ssim_cov': .., 'ssim_covered': .., 'flip_cov': .., 'fit': {...},
+    'converges': whether ssim_cov's defect falls with samples (None: one group size)}."""
     shards = np.asarray(shards)
     n = ref_shards or len(shards)
     obs = [o for seed in range(DRAWS) for o in split_defects(shards, coverage, kind, False,
@@ -98,7 +114,7 @@ def predicted_floor(shards, coverage, kind="mean", ref_shards=None, with_flip=Tr
     if with_flip:
         obs += [(p, q, {"flip_cov": d["flip_cov"]})
                 for p, q, d in split_defects(shards, coverage, kind, True, DRAWS, FLIP_SPLITS)]
-    out = {"ref_shards": int(n), "splits": len(obs), "fit": {}}
+    out = {"ref_shards": int(n), "splits": len(obs), "fit": {}, "converges": None}
     for m in DEFECTS:
         pts = [(p, q, d[m]) for p, q, d in obs if d.get(m) is not None]
         if not pts:
@@ -106,6 +122,8 @@ def predicted_floor(shards, coverage, kind="mean", ref_shards=None, with_flip=Tr
             continue
         a, g = fit(pts)
         out["fit"][m] = {"alpha": a, "gamma": g}
+        if m == "ssim_cov":
+            out["converges"] = falls_with_samples(pts)
         d = defect(out["fit"][m], 1 / n)
         out[m] = d if m in dm.LOWER_IS_BETTER else 1.0 - d
     return out

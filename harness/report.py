@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 from markupsafe import Markup, escape as E
 
-from . import charts, output
+from . import charts, floor as floormod, output
 from .metrics import tonemap
 
 BOX_PX = 330                   # an image viewer's width in the page (CSS px)
@@ -201,6 +201,8 @@ def gt_sentence(p) -> Markup:
     state = ("converged" if st["converged"] else
              '<b class=bad>NOT converged</b> (errors near its floor measure its noise)')
     note = f" <b class=bad>{E(st['estimator_note'])}</b>." if st.get("estimator_note") else ""
+    if (p.get("floor") or {}).get("converges") is False:
+        note += f" <b class=bad>{E(floormod.NOT_CONVERGING)}.</b>"
     return Markup(f"{title}Ground truth: {st.get('spp')} spp, {how}{took}.{note} Noise floor "
                   f"(half against half) SSIM frame {_num(floor.get('ssim'))}, droplet region "
                   f"{_num(floor.get('ssim_droplets'))} against the target "

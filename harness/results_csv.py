@@ -29,6 +29,7 @@ def rows(points: list[dict]) -> list[dict]:
                 "gt.spp": (p.get("gt_status") or {}).get("spp"),
                 "gt.converged": (p.get("gt_status") or {}).get("converged"),
                 "gt.floor_ssim_cov": (p.get("floor") or {}).get("ssim_cov"),
+                "gt.floor_converges": (p.get("floor") or {}).get("converges"),
                 "null.ssim_cov": (p.get("null") or {}).get("ssim_cov")}
         for name, e in p.get("entries", {}).items():
             row = {**base, "backend": name, "status": e.get("status"),

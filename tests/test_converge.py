@@ -7,7 +7,7 @@ import time
 import numpy as np
 import pytest
 
-from harness import converge as cv
+from harness import converge as cv, floor as floormod
 from tests.conftest import frozen, run_cli
 
 pytestmark = pytest.mark.mitsuba
@@ -132,6 +132,10 @@ def test_run_with_a_converging_gt_says_whether_it_converged(tmp_path):
     st = pt["gt_status"]
     assert st["mode"] == "converge" and st["converged"] and st["floor_droplets"] >= 0.9
     assert pt["noise_floor"]["ssim_droplets"] == st["floor_droplets"]
+    # shards of plain noise: the floor's defect falls with samples, in the CSV and the line
+    assert pt["floor"]["converges"] is True, pt["floor"]
+    assert "gt.floor_converges" in (tmp_path / "ok" / "results.csv").read_text().split("\n")[0]
+    assert floormod.NOT_CONVERGING not in p.stdout
     assert pt["entries"]["gl-tess"]["metrics"]["ssim"] is not None
     assert st["spp"] == st["shards"] * 4 and pt["gt_entries"][0]["settings"]["spp"] == st["spp"]
     html = (tmp_path / "ok" / "report.html").read_text()
