@@ -91,11 +91,13 @@ def fit(obs) -> tuple[float, float]:
 
 def falls_with_samples(obs) -> bool | None:
     """Whether the defect falls as the groups hold more samples (rises with u), as it does
-    for a reference that converges; None with a single group size (two seeds)."""
+    for a reference that converges (or has none: noiseless shards); None with a single group
+    size (two seeds)."""
     u = np.array([1 / p + 1 / q for p, q, _ in obs])
+    d = np.array([x for _, _, x in obs])
     if len(set(u.round(12))) < 2:
         return None
-    return bool(np.polyfit(u, np.array([d for _, _, d in obs]), 1)[0] > 0)
+    return bool(d.max() < 1e-9 or np.polyfit(u, d, 1)[0] > 0)
 
 
 def defect(f: dict, u: float) -> float:

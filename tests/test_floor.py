@@ -45,6 +45,12 @@ def test_converges_says_whether_more_samples_agree_more(kind, converges):
     assert bool(d[largest] < d[(1, 1)]) is converges
 
 
+def test_noiseless_shards_converge():
+    base, cov = _scene()
+    shards = np.stack([base] * 6)
+    assert floormod.predicted_floor(shards, cov, with_flip=False)["converges"] is True
+
+
 def test_two_shards_cannot_tell():
     shards, cov = _shards("noise", n=2)
     assert floormod.predicted_floor(shards, cov, with_flip=False)["converges"] is None
