@@ -119,8 +119,8 @@ def test_lod_alpha0_is_well_conditioned(ev):
     got = ev.run("lod", np.stack([R, x, px, dp], 1))[:, 0].astype(np.float64)
     want = nm.ref_alpha0(1.0, x.astype(np.float32).astype(np.float64), 1.0, 1.0)
     assert np.all(np.abs(got - want) / want < 5e-5)   # the device's atan/sqrt, not the form
-    naive = 2 * np.arccos(np.float32(1) - x.astype(np.float32))     # what the paper writes
-    assert np.abs(naive[0] - want[0]) / want[0] > 0.5                 # loses every digit
+    naive = 2 * np.arccos(np.float32(1) - np.float32(x[0]))         # what the paper writes
+    assert np.abs(naive - want[0]) / want[0] > 0.5                    # loses every digit
 
 
 def test_lod_level_is_the_least_that_meets_the_error(ev):
