@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
-from harness import droplet_metrics as dm  # noqa: E402
+from harness import converge, droplet_metrics as dm  # noqa: E402
 
 DRAWS = 4        # random partitions per group size (SSIM of the frame each: 0.1 s)
 
@@ -20,7 +20,7 @@ DRAWS = 4        # random partitions per group size (SSIM of the frame each: 0.1
 def main(point, gl_images):
     dirs = sorted((Path(point) / "gt-shards").glob("shard-*"),
                   key=lambda d: int(d.name.split("-")[1]))
-    shards = np.stack([np.load(d / "image.npy") for d in dirs]).astype(np.float64)
+    shards = converge.load(dirs)
     cov = np.load(next(d / "coverage.npy" for d in dirs if (d / "coverage.npy").exists()))
     s = len(shards)
     rng = np.random.default_rng(0)
