@@ -7,12 +7,25 @@ from __future__ import annotations
 
 import functools
 import math
+import platform
 from dataclasses import dataclass, field
 from importlib.metadata import entry_points
 
 import numpy as np
 
 from scenes import InputError, Scene
+
+
+def cpu_model() -> str:
+    """The CPU's name: a CPU renderer's device (LLVM code and so its floats follow the CPU)."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
 
 
 @dataclass

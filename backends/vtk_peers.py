@@ -21,6 +21,7 @@ import numpy as np
 
 from scenes import Scene
 from .base import Backend, Frame, Option
+from .display import tonemap
 
 # headless: EGL, no X (must be set before VTK's OpenGL module loads)
 os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
@@ -74,7 +75,6 @@ def _image(linear: np.ndarray):
     user's image textures are)."""
     from vtkmodules.util.numpy_support import numpy_to_vtk
     from vtkmodules.vtkCommonDataModel import vtkImageData
-    from harness.metrics import tonemap
     h, w = linear.shape[:2]
     img = vtkImageData()
     img.SetDimensions(w, h, 1)

@@ -11,9 +11,10 @@ from pathlib import Path
 import numpy as np
 
 from scenes import InputError
-from . import floor as floormod, output
-from .converge import DEFAULTS as CONVERGE
-from .isolate import TIMEOUT_S
+from harness.gt import floor as floormod
+from harness.jobs import output
+from harness.gt.converge import DEFAULTS as CONVERGE
+from harness.jobs.isolate import TIMEOUT_S
 
 RESULTS = Path("results")
 
@@ -106,7 +107,7 @@ def _emit(a, obj, text):
 # --- commands --------------------------------------------------------------------------
 
 def cmd_doctor(a):
-    from . import doctor
+    from harness import doctor
     rep = doctor.collect()
     _emit(a, rep, doctor.format_report(rep))
     return 1 if doctor.problems(rep) else 0
@@ -122,7 +123,9 @@ def cmd_scene_new(a):
 
 
 def cmd_render(a):
-    from . import doctor, folders, render_job
+    from harness.jobs.probe import probe_backends
+    from harness.run import folders
+    from harness.jobs import render
     from backends.base import load_backend
     from scenes.io import freeze
     cls = load_backend(a.backend)
@@ -131,13 +134,13 @@ def cmd_render(a):
     cls().settings(settings)                 # validate before any work
     out = Path(a.out)
     folders.writable(out, "--out")
-    ok, why = doctor.probe_backends([a.backend])[a.backend]
+    ok, why = probe_backends([a.backend])[a.backend]
     if not ok:
         print(f"error: backend {a.backend} is not available here: {why}", file=sys.stderr)
         return 3
     job = {"scene": str(freeze(scene, out).resolve()), "scene_id": scene.id,
            "backend": a.backend, "settings": settings, "out": str(out)}
-    r = render_job.run(job)
+    r = render.run(job)
     if r.get("cache_hit"):
         text = f"{a.backend}: {r['scene']['id']}  GT cache hit ({r['cached_from']}) -> {a.out}/"
     else:
@@ -151,10 +154,9 @@ def _gt_settings(a):
     """The ground-truth request, every value checked now (not after the renders)."""
     if a.no_gt:
         return None
-    from backends.base import load_backend
-    from . import runs
+    from backends.base import load_backend, reference_name
     extra = _settings(a.gt_set)
-    load_backend(runs.reference_name())().settings({"spp": a.gt_spp, **extra})
+    load_backend(reference_name())().settings({"spp": a.gt_spp, **extra})
     if a.gt_target is not None:
         for k in ("spp", "seed"):
             if k in extra:
@@ -193,7 +195,7 @@ def _resources(a) -> dict | None:
 def _cluster(a, wanted=True):
     """The dask client of --workers / --scheduler (None without them, or when not wanted),
     closed on the way out."""
-    from . import converge
+    from harness.gt import converge
     client = converge.local_client(a.workers, a.scheduler) \
         if wanted and (a.workers or a.scheduler) else None
     try:
@@ -239,7 +241,7 @@ def _knobs_progress(row):
 
 
 def _machine_summary(scene):
-    from . import fingerprint
+    from harness.jobs import fingerprint
     return {"scene": {"id": scene.id, "name": scene.name, "droplets": scene.count,
                       "resolution": list(scene.camera.resolution), "source": scene.source},
             "machine": fingerprint.machine(), "source": fingerprint.source()}
@@ -247,7 +249,7 @@ def _machine_summary(scene):
 
 def _run_folder(a, scene) -> Path:
     """--results/--name, or a new folder named after the scene and the time."""
-    from . import folders
+    from harness.run import folders
     results = folders.writable(Path(a.results))
     if a.name:
         return results / folders.check_name(a.name)
@@ -256,21 +258,24 @@ def _run_folder(a, scene) -> Path:
 
 def cmd_run(a):
     """One scene, the chosen backends (default: every available one) and the ground truth."""
-    from . import output, report, results_csv, runs
+    from harness.jobs import output
+    from harness.report import page as report
+    from harness.report import results_csv
+    from harness.run import points, settings as runset
     scene = _scene(a)
-    classes = runs.backend_classes(a.backend)
+    classes = runset.backend_classes(a.backend)
     gt = _gt_settings(a)
     _resources(a)
     avail, unavailable, gt = _probe(classes, gt)
-    settings = runs.split_settings(_settings(a.set), avail)
-    config = runs.config_id(scene.id, runs.effective_settings(settings, avail), gt,
-                            not a.no_ablation)
+    settings = runset.split_settings(_settings(a.set), avail)
+    config = points.config_id(scene.id, runset.effective_settings(settings, avail), gt,
+                              not a.no_ablation)
     run_dir = _run_folder(a, scene)
-    old = runs.claim(run_dir, scene, config)
+    old = points.claim(run_dir, scene, config)
     if not a.quiet and not a.json:
         print(f"run {run_dir}: {scene.id}" + (" (resumed)" if old else ""), file=sys.stderr)
     with _cluster(a, wanted=bool(gt and gt.get("target"))) as client:
-        point = runs.run_point(runs.scene_ref(run_dir, scene), settings, run_dir, gt,
+        point = points.run_point(points.scene_ref(run_dir, scene), settings, run_dir, gt,
                                a.timeout, _say(a, _entry_progress), client, config=config,
                                old=old, ablation=not a.no_ablation)
     point["dir"] = "."
@@ -330,9 +335,10 @@ def _entry_lines(point) -> list[str]:
 def _probe(classes, gt):
     """Probe the candidates and (with a GT request) the reference at once, in subprocesses:
     (available classes, {name: why not} for the others, the GT request or None)."""
-    from . import doctor, runs
-    ref = runs.reference_name()
-    probes = doctor.probe_backends([*classes, *([ref] if gt is not None else [])])
+    from backends.base import reference_name
+    from harness.jobs.probe import probe_backends
+    ref = reference_name()
+    probes = probe_backends([*classes, *([ref] if gt is not None else [])])
     if gt is not None and not probes[ref][0]:
         print(f"warning: no ground truth ({probes[ref][1]}); errors are not measured",
               file=sys.stderr)
@@ -344,47 +350,51 @@ def _probe(classes, gt):
 def cmd_sweep(a):
     from tqdm import tqdm
     from scenes.io import scene_from_arg
-    from . import folders, output, report, results_csv, runs
-    grid = runs.parse_grid(a.grid)
+    from harness.run import folders
+    from harness.jobs import output
+    from harness.report import page as report
+    from harness.report import results_csv
+    from harness.run import points, settings as runset, sweeps
+    grid = sweeps.parse_grid(a.grid)
     if not grid:
         raise InputError("--grid", "give at least one, e.g. --grid 'lod_px=0.5,1,2'")
     base_sets = _settings(a.set)
     gt = _gt_settings(a)
     resources = _resources(a)
-    classes, _, gt = _probe(runs.backend_classes(a.backend), gt)
+    classes, _, gt = _probe(runset.backend_classes(a.backend), gt)
     if not classes:
         raise InputError("--backend", "no available backend to sweep")
     base_scene = _scene(a)
     results = folders.writable(Path(a.results))
     name = folders.check_name(a.name) if a.name else \
-        runs.sweep_name(base_scene, grid, classes, base_sets, gt, not a.no_ablation)
+        sweeps.sweep_name(base_scene, grid, classes, base_sets, gt, not a.no_ablation)
     sweep_dir = results / name
     # every point's scene and settings are built and checked before any is rendered
     scenes = {(a.particles, a.seed, tuple(base_scene.camera.resolution)): base_scene}
     todo = []
-    for values in runs.sweep_points(grid):
-        sv = {k: values.get(k) for k in runs.SCENE_KEYS}
+    for values in sweeps.sweep_points(grid):
+        sv = {k: values.get(k) for k in sweeps.SCENE_KEYS}
         key = (sv["particles"] or a.particles, a.seed if sv["seed"] is None else sv["seed"],
                tuple(sv["resolution"] or base_scene.camera.resolution))
         if key not in scenes:
             scenes[key] = scene_from_arg(a.scene, *key)
-        sets = {**base_sets, **{k: v for k, v in values.items() if k not in runs.SCENE_KEYS}}
-        settings = runs.split_settings(sets, classes)
+        sets = {**base_sets, **{k: v for k, v in values.items() if k not in sweeps.SCENE_KEYS}}
+        settings = runset.split_settings(sets, classes)
         scene = scenes[key]
-        config = runs.config_id(scene.id, runs.effective_settings(settings, classes), gt,
-                                not a.no_ablation)
-        todo.append((values, sweep_dir / "points" / runs.point_id(values), scene, settings,
-                     config, runs.effective_settings(settings, classes)))
-    shared = runs.shared_renders([(t[2].id, t[5]) for t in todo])
-    plan = [(values, pdir, runs.scene_ref(pdir, scene), settings, config,
-             runs.claim(pdir, scene, config, "--name"), sh)
+        config = points.config_id(scene.id, runset.effective_settings(settings, classes), gt,
+                                  not a.no_ablation)
+        todo.append((values, sweep_dir / "points" / sweeps.point_id(values), scene, settings,
+                     config, runset.effective_settings(settings, classes)))
+    shared = points.shared_renders([(t[2].id, t[5]) for t in todo])
+    plan = [(values, pdir, points.scene_ref(pdir, scene), settings, config,
+             points.claim(pdir, scene, config, "--name"), sh)
             for (values, pdir, scene, settings, config, _), sh in zip(todo, shared)]
     del scenes, todo
     if not a.quiet and not a.json:
         print(_sweep_plan_line(plan), file=sys.stderr)
     bar = tqdm(total=len(plan), desc=name, unit="point", disable=a.quiet or a.json)
     with bar, _cluster(a) as client:
-        points = runs.run_points(plan, sweep_dir, gt, a.timeout, client,
+        points = points.run_points(plan, sweep_dir, gt, a.timeout, client,
                                  lambda pid: (bar.set_postfix_str(pid), bar.update()),
                                  resources, ablation=not a.no_ablation)
     summary = {**_machine_summary(base_scene), "grid": grid, "points": points}
@@ -400,7 +410,7 @@ def cmd_sweep(a):
 
 def _sweep_plan_line(plan) -> str:
     """What a sweep will do: points done already (resumed), renders shared between points."""
-    from .runs import finished
+    from harness.run.points import finished
     done = sum(finished(old) for *_, old, _ in plan)
     shared = sum(len(sh) for *_, sh in plan)
     parts = [f"{len(plan)} points"]
@@ -413,7 +423,7 @@ def _sweep_plan_line(plan) -> str:
 
 
 def cmd_numerics(a):
-    from . import numerics as nm
+    from harness.regress import numerics as nm
     ev = nm.Evaluator()
     try:
         if getattr(a, "numerics_cmd", None) == "solve":
@@ -431,7 +441,7 @@ def cmd_numerics(a):
 
 
 def cmd_bench(a):
-    from . import bench
+    from harness.regress import bench
     try:
         if a.history:
             return _bench_history(a, bench)
@@ -465,7 +475,7 @@ def cmd_bench(a):
 
 
 def _bench_against(a):
-    from . import ab
+    from harness.regress import ab
     say = _say(a, lambda i, n: f"  pair {i}/{n} done")
     summary, status = ab.against(a.against or None, a.k, a.pairs, a.rounds or 3, a.warmup,
                                  a.threshold, root=Path(a.results), progress=say)
@@ -481,7 +491,7 @@ def _bench_against(a):
 
 
 def _bench_history(a, bench):
-    from . import history
+    from harness.regress import history
     dev = Path(a.results) / bench.device_id(bench.device_fingerprint())
     path, found = history.draw(dev, a.threshold)
     text = [f"history of {len(history.load(dev))} runs: {path}"]
@@ -495,11 +505,15 @@ def cmd_gt(a):
     """A converging ground truth: shards until the noise floor target or the budget."""
     from backends.base import load_backend
     from scenes.io import freeze
-    from . import converge, folders, output, runs
-    from .metrics import tonemap
+    from harness.gt import converge
+    from harness.run import folders
+    from harness.jobs import output
+    from harness.gt import reference as gtref
+    from backends.base import reference_name
+    from harness.score.metrics import tonemap
     scene = _scene(a)
     gt = _settings(a.gt_set)
-    load_backend(runs.reference_name())().settings({"spp": a.shard_spp, **gt})
+    load_backend(reference_name())().settings({"spp": a.shard_spp, **gt})
     if a.max_spp < a.shard_spp:
         raise InputError("--max-spp", f"must be at least --shard-spp ({a.shard_spp}), got "
                          f"{a.max_spp}")
@@ -520,7 +534,7 @@ def cmd_gt(a):
         output.write_png(out / "median_of_means.png", tonemap(r["median_of_means"]))
     summary = {k: v for k, v in r.items() if k not in ("mean", "variance", "median_of_means",
                                                        "coverage", "mask")}
-    summary.update(scene=scene.id, mom_bias=runs.mom_bias(r))
+    summary.update(scene=scene.id, mom_bias=gtref.mom_bias(r))
     output.write_json(out / "convergence.json", summary)
     state = "converged" if r["converged"] else "NOT converged (budget ran out)"
     fl = r["floor"] or {}
@@ -547,8 +561,8 @@ def _floats(flag, text):
 
 def cmd_knobs(a):
     """The GT variance knobs (sun radius x roughness) against the GL-model mismatch."""
-    from . import knobs
-    from . import folders
+    from harness.gt import knobs
+    from harness.run import folders
     suns, roughs = _floats("--sun", a.sun), _floats("--roughness", a.roughness)
     scene = _scene(a)
     for r in roughs:          # validate every point before any render
@@ -569,7 +583,7 @@ def cmd_knobs(a):
 
 
 def cmd_compare(a):
-    from . import compare
+    from harness.report import compare
     res = compare.compare_paths(a.a, a.b)
     _emit(a, res, compare.format_comparison(res))
     return 0
@@ -577,7 +591,9 @@ def cmd_compare(a):
 
 def cmd_score(a):
     """Any renderer's image against a run's (or sweep point's) ground truth."""
-    from . import evaluate, images, report
+    from harness.run import evaluate
+    from harness.score import images
+    from harness.report import page as report
     folder = Path(a.run)
     name, doc = report.read_summary(folder, ("summary.json", "point.json"))
     point = doc["point"] if name == "summary.json" else doc
@@ -625,7 +641,7 @@ def cmd_settings(a):
 
 
 def cmd_report(a):
-    from . import report
+    from harness.report import page as report
     path = report.rebuild(Path(a.run))
     _emit(a, {"report": str(path)}, f"report: {path}")
     return 0
@@ -778,7 +794,7 @@ def _add_gt(sub):
 
 
 def _add_knobs(sub):
-    from .knobs import DEFAULTS as KNOBS
+    from harness.gt.knobs import DEFAULTS as KNOBS
     k = sub.add_parser("knobs", help="GT variance against GL-model mismatch over sun radius "
                        "x droplet roughness")
     _scene_args(k)

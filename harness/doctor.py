@@ -3,13 +3,11 @@ missing. Each probe runs in its own subprocess, since a broken driver or libLLVM
 the process that loads it."""
 from __future__ import annotations
 
-import json
-import subprocess
-import sys
 import time
 
-from backends.mitsuba_gt import VARIANTS
-from . import fingerprint
+from backends.mitsuba.variants import VARIANTS
+from harness.jobs import fingerprint
+from harness.jobs.probe import probe
 
 GL_PROBE = r"""
 import json, struct, sys
@@ -65,7 +63,7 @@ print(json.dumps(out))
 
 MI_PROBE = r"""
 import json, sys, time
-from backends.llvm import ensure_drjit_llvm
+from backends.mitsuba.llvm import ensure_drjit_llvm
 llvm = ensure_drjit_llvm()
 import mitsuba as mi
 variant = sys.argv[1]
@@ -85,55 +83,13 @@ except Exception as e:
 print(json.dumps(out))
 """
 
-BACKEND_PROBE = r"""
-import json, sys
-from backends.base import load_backend
-ok, why = load_backend(sys.argv[1]).available()
-print(json.dumps({"ok": bool(ok), "why": str(why)}))
-"""
-
-
-def _start(code, *args):
-    return subprocess.Popen([sys.executable, "-c", code, *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
-
-
-def _result(p, timeout=180) -> dict:
-    try:
-        out, err = p.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        p.kill()
-        p.communicate()
-        return {"error": f"timed out after {timeout} s"}
-    lines = [ln for ln in out.splitlines() if ln.startswith("{")]
-    if p.returncode != 0 or not lines:
-        tail = " | ".join(ln for ln in err.strip().splitlines()[-2:])
-        return {"error": f"probe died (status {p.returncode}): {tail or 'no output'}"}
-    return json.loads(lines[-1])
-
-
-def _probe(code, *args, timeout=180):
-    return _result(_start(code, *args), timeout)
-
-
-def probe_backends(names) -> dict:
-    """name -> (ok, device string or why not): each backend's available(), run concurrently
-    in subprocesses (a driver that aborts takes only its probe down)."""
-    procs = {n: _start(BACKEND_PROBE, n) for n in names}
-    out = {}
-    for n, p in procs.items():
-        r = _result(p)
-        out[n] = (r["ok"], r["why"]) if "ok" in r else (False, r["error"])
-    return out
-
-
 def collect() -> dict:
-    from backends.llvm import candidates, find_libllvm
+    from backends.mitsuba.llvm import candidates, find_libllvm
     t = time.perf_counter()
-    report = {"machine": fingerprint.machine(), "gl": _probe(GL_PROBE),
+    report = {"machine": fingerprint.machine(), "gl": probe(GL_PROBE),
               "libllvm": {"in_use": find_libllvm(),
                           "installed": [f"{m}: {p}" for m, p in candidates()]},
-              "mitsuba": {v: _probe(MI_PROBE, v) for v in VARIANTS}}
+              "mitsuba": {v: probe(MI_PROBE, v) for v in VARIANTS}}
     report["seconds"] = time.perf_counter() - t
     return report
 

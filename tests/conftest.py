@@ -10,7 +10,7 @@ NEEDS = {"gl": "gl-tess", "mitsuba": "mitsuba", "vtk": "vtk-sphere"}
 
 @functools.lru_cache(maxsize=None)
 def _probes() -> dict:
-    from harness.doctor import probe_backends
+    from harness.jobs.probe import probe_backends
     return probe_backends(sorted(set(NEEDS.values())))
 
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from harness.numerics import ref_entry, ref_fresnel
+from harness.regress.numerics import ref_entry, ref_fresnel
 from scenes import environment as envmod
 
 

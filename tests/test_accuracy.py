@@ -9,7 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from harness import converge as cv, droplet_metrics as dm, floor as floormod, runs
+from harness.gt import converge as cv
+from harness.score import droplet_metrics as dm
+from harness.gt import floor as floormod
+from harness.gt import reference as gtref
 from scenes import Droplets, io
 from tests.conftest import frozen, run_cli
 
@@ -178,8 +181,8 @@ def test_mom_far_from_the_mean_is_refused_as_the_reference():
     rng = np.random.default_rng(1)
     mean = np.full((4, 4, 3), 1.0)
     r = {"mean": mean, "median_of_means": mean * 0.9, "coverage": rng.random((4, 4))}
-    assert runs.mom_bias(r) == pytest.approx(-0.1)
-    assert abs(runs.mom_bias({**r, "median_of_means": mean * 0.99})) < runs.MOM_MAX_BIAS
+    assert gtref.mom_bias(r) == pytest.approx(-0.1)
+    assert abs(gtref.mom_bias({**r, "median_of_means": mean * 0.99})) < gtref.MOM_MAX_BIAS
 
 
 def test_score_rejects_bad_images(tmp_path):

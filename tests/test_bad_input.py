@@ -280,12 +280,13 @@ def test_property_cli_values_give_input_error_or_start_work(flags, sets, gt, tmp
                                                              monkeypatch, capsys):
     """`run` with random values: it either exits 2 with one line before any work, or reaches
     the rendering stage (stubbed here) with everything validated."""
-    from harness import cli, runs
+    from harness import cli
+    from harness.run import points
     reached = []
-    monkeypatch.setattr(runs, "run_point", lambda *a, **k: reached.append(a) or
+    monkeypatch.setattr(points, "run_point", lambda *a, **k: reached.append(a) or
                         {"entries": {}, "gt_status": None, "noise_floor": None})
     monkeypatch.setattr(cli, "_cluster", _no_cluster)
-    monkeypatch.setattr("harness.report.write_run", lambda d, s: d / "report.html")
+    monkeypatch.setattr("harness.report.page.write_run", lambda d, s: d / "report.html")
     argv = ["--quiet", "run", "cloud", "--backend", "gl-impostor",
             "--results", str(tmp_path / "r")]
     for flag, v in flags:

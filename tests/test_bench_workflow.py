@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from harness import bench
+from harness.regress import bench
 from scenes import InputError
 
 pytestmark = pytest.mark.gl
@@ -70,14 +70,14 @@ def test_a_changed_image_is_reported_apart_from_speed_and_can_be_accepted(tmp_pa
 
 
 def test_history_marks_a_lasting_step_not_one_noisy_run():
-    from harness.history import steps
+    from harness.regress.history import steps
     assert steps([10, 10.5, 9.8, 20, 21, 19.5], 0.2) == [3]
     assert steps([10, 10, 25, 10, 10], 0.2) == []              # one outlier, not a step
     assert steps([10, 10, 10, 5], 0.2) == [3]                  # the last run counts
 
 
 def test_bootstrap_interval_and_verdicts():
-    from harness.ab import geometric_ci, verdict
+    from harness.regress.ab import geometric_ci, verdict
     g, lo, hi = geometric_ci([1.5, 1.52, 1.48, 1.51, 1.49, 1.5])
     assert 1.48 < lo < g < hi < 1.52
     assert verdict(lo, hi, 0.2) == "REGRESSION"
@@ -122,7 +122,7 @@ def test_measured_error_rates_of_the_interleaved_gate(tmp_path):
     making each frame 1.5x and 2x as long), at least 19 in 20 caught. Writes the counts to
     DROPBENCH_ERROR_RATES (a JSON file) when set, for the record."""
     import os
-    from harness import ab
+    from harness.regress import ab
     runs = {"unchanged": {}, "slow:1.5": {"DROPBENCH_SEED_REGRESSION": "slow:1.5"},
             "slow:2": {"DROPBENCH_SEED_REGRESSION": "slow:2"}}
     counts = {}

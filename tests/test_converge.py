@@ -7,7 +7,8 @@ import time
 import numpy as np
 import pytest
 
-from harness import converge as cv, floor as floormod
+from harness.gt import converge as cv
+from harness.gt import floor as floormod
 from tests.conftest import frozen, run_cli
 
 pytestmark = pytest.mark.mitsuba
@@ -110,7 +111,7 @@ def test_batched_shards_equal_single_shard_jobs(tmp_path, monkeypatch):
 
 
 def test_reseed_refuses_a_setting_that_changes_the_scene():
-    from backends.mitsuba_gt import MitsubaBackend
+    from backends.mitsuba.backend import MitsubaBackend
     from scenes.generators import generate
     b = MitsubaBackend()
     b.s, b.scene = b.settings({}), generate("cloud", 5, 0, (8, 8))

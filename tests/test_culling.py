@@ -14,7 +14,7 @@ pytestmark = pytest.mark.gl
 
 @pytest.mark.parametrize("name", ["tire-spray", "rain"])
 def test_every_mode_gives_the_image_of_none(name):
-    from harness.metrics import droplet_mask, ssim
+    from harness.score.metrics import droplet_mask, ssim
     scene = generate(name, 6000, seed=1, resolution=(320, 180))
     assert not surface_crossing(scene).any()
     base = render(scene, composite="transmit", peel_layers=4)

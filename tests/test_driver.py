@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from harness import output
+from harness.jobs import output
 from tests.conftest import run_cli
 
 TINY = ["--particles", "300", "--resolution", "96x54"]

@@ -5,7 +5,7 @@ map agree less (tire spray with the sun: docs/measurements/gt-convergence-tire-s
 import numpy as np
 import pytest
 
-from harness import floor as floormod
+from harness.gt import floor as floormod
 
 H = W = 48
 
@@ -57,7 +57,8 @@ def test_two_shards_cannot_tell():
 
 
 def test_cli_line_and_report_say_so():
-    from harness import cli, report
+    from harness import cli
+    from harness.report import page as report
     point = {"entries": {"gl": {"status": "ok", "frame_ms": 1.0, "device": "d",
                                 "metrics": {"ssim_cov": 0.8, "score": 0.5}}},
              "null": {"ssim_cov": 0.4}, "floor": {"ssim_cov": 0.9, "converges": False},

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from backends.gl_impostor import GLImpostorBackend
-from harness.metrics import droplet_mask, ssim
+from harness.score.metrics import droplet_mask, ssim
 from scenes.generators import HARD_CASES, generate
 from scenes import Droplets, Scene
 from scenes.model import Camera

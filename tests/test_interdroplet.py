@@ -11,7 +11,7 @@ from backends.gl_impostor import GLImpostorBackend
 from backends.gl_tess import GLTessBackend
 from scenes import Camera, Droplets, Environment, Material, Scene, Sun
 from scenes.generators import HARD_CASES, generate
-from harness.numerics import ref_fresnel
+from harness.regress.numerics import ref_fresnel
 from tests.gl_helpers import render
 from tests.reference_model import Model, disc_average
 

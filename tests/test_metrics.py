@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 from skimage.metrics import structural_similarity
 
-from harness import metrics
+from harness.score import metrics
 
 
 @pytest.fixture

@@ -6,9 +6,10 @@ import json
 import numpy as np
 import pytest
 
-from backends.mitsuba_gt import (MAX_ENV_WIDTH, MitsubaBackend, droplet_levels, icosphere,
-                                 sun_envmap)
-from harness.metrics import SSIM_ARGS as SSIM, tonemap
+from backends.mitsuba.backend import MitsubaBackend
+from backends.mitsuba.environment import MAX_ENV_WIDTH, sun_envmap
+from backends.mitsuba.geometry import droplet_levels, icosphere
+from harness.score.metrics import SSIM_ARGS as SSIM, tonemap
 from scenes import Camera, Droplets, Environment, Scene, Sun
 from scenes.generators import generate
 from skimage.metrics import structural_similarity

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from harness import numerics as nm
+from harness.regress import numerics as nm
 from tests.conftest import run_cli
 
 pytestmark = pytest.mark.gl

@@ -14,7 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from harness import folders, gt_cache
+from harness.run import folders
+from harness.jobs import cache as gt_cache
 from tests.conftest import run_cli
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -181,11 +182,11 @@ def _alive(pid):
 
 
 def _workers(pid):
-    """The harness.worker processes started by pid."""
+    """The harness.jobs.worker processes started by pid."""
     out = []
     for k in _children(pid):
         try:
-            if b"harness.worker" in Path(f"/proc/{k}/cmdline").read_bytes():
+            if b"harness.jobs.worker" in Path(f"/proc/{k}/cmdline").read_bytes():
                 out.append(k)
         except OSError:
             pass

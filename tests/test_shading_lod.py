@@ -13,7 +13,7 @@ from backends.gl_tess import GLTessBackend
 from scenes import Camera, Droplets, Environment, Material, Scene, Sun
 from scenes.model import Checker, Plane
 from scenes.generators import HARD_CASES, generate
-from harness.numerics import ref_fresnel
+from harness.regress.numerics import ref_fresnel
 from tests.gl_helpers import render
 from tests.reference_model import Model, disc_average
 
@@ -174,7 +174,7 @@ def test_a_second_prepare_reuses_the_baked_tables_and_a_new_sky_bakes_again(monk
     """backends/gl/bake_cache.py: the same material, sun and environment upload the tables
     baked before (no compute shader runs: bit-identical images); another sky is a new bake."""
     import dataclasses as dc
-    from backends.gl import bake_cache, env_table, sun_table
+    from backends.gl import bake_cache
     scene = generate("tire-spray", 300, 2, resolution=(160, 90))
     bake_cache.clear()
     first = render(scene, backend=GLImpostorBackend, shade_lod_px=1000, interdroplet="medium")
@@ -185,8 +185,7 @@ def test_a_second_prepare_reuses_the_baked_tables_and_a_new_sky_bakes_again(monk
             baked.append(name)
             return real(ctx, name, defines)
         return compute
-    monkeypatch.setattr(env_table, "compute", counting(env_table.compute))
-    monkeypatch.setattr(sun_table, "compute", counting(sun_table.compute))
+    monkeypatch.setattr(bake_cache, "compute", counting(bake_cache.compute))   # every table bake
     again = render(scene, backend=GLImpostorBackend, shade_lod_px=1000, interdroplet="medium")
     assert baked == [] and np.array_equal(again.image, first.image)
     sky = dc.replace(scene.environment, zenith=(0.6, 0.3, 0.2))

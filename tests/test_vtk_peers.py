@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from backends.base import registry
-from harness import metrics
+from harness.score import metrics
 from scenes.io import scene_from_arg
 from scenes.model import Camera, Droplets
 from tests.conftest import run_cli

@@ -228,54 +228,67 @@ class GLDropletBackend(Backend):
     def _compile(self, scene, settings):
         """Each group's droplet programs (layer 0, and later layers that peel), compose,
         resolve."""
-        ctx, m, sun = self.ctx, scene.material, scene.sun
-        self.defs = {"HAS_ENV": self.opaque.has_env, "HAS_SUN": max(sun.irradiance) > 0,
-                     "HAS_DIFFUSE": m.diffuse_weight > 0,
-                     "HAS_ABSORPTION": max(m.absorption) > 0,
-                     "COMPOSITE_OPAQUE": settings["composite"] == "opaque",
-                     "PATHS_FIRST": settings["refracted_paths"] == "first",
-                     "COVERAGE_ANALYTIC": settings["coverage"] == "analytic",
-                     "LOCAL_SCREEN": "screen" in settings["local_env"],
-                     "LOCAL_PROBE": "probe" in settings["local_env"],
-                     "LOCAL_TRACE": (self.trace is not None
-                                     and settings["local_env"] == "trace"),
-                     "OCCLUDER_SHADOW": (self.trace is not None and max(sun.irradiance) > 0
-                                         and settings["sun_shadow"] == "occluders"),
-                     "ADAPTIVE_PEEL": settings["peel_epsilon"] > 0,
-                     "INTERDROPLET": settings["interdroplet"] == "medium",
-                     "ABUFFER": settings["depth_order"] == "abuffer",
-                     # the droplet index per texel is read only by the cascade's peel layers
-                     "WRITE_ID": (settings["culling"] == "cascade"
-                                  and settings["depth_order"] == "peel"),
-                     "SHADE_GRID": ({1: None, 4: 2, 9: 3}[settings["shade_samples"]]
-                                    if settings["coverage"] == "analytic" else None),
-                     **self.defines(settings)}
+        ctx = self.ctx
+        self.defs = self._defines(scene, settings)
         specs = self._lod_split(self.groups(scene, settings), scene, settings)
         self.medium = (Medium(ctx, scene.droplets.centers, scene.droplets.radii)
                        if self.defs["INTERDROPLET"] and scene.count else None)
-        self.uni = {**camera_uniforms(scene), "u_frustum": frustum_uniform(scene),
-                    "u_ior": m.ior, "u_rough": m.roughness,
-                    "u_sun_dir": tuple(np.asarray(sun.direction) / np.linalg.norm(sun.direction)),
-                    "u_sun_E": sun.irradiance, "u_diffuse": m.diffuse_weight,
-                    "u_chi": m.absorption, "u_size": self.size,
-                    "u_inv_view_proj": inv_view_proj(scene),
-                    **(self.probe.uniforms() if self.probe is not None else {}),
-                    **(self.trace.uniforms if self.trace is not None else {}),
-                    **(self.medium.uniforms if self.medium is not None else {}),
-                    **self._peel_uniforms(settings),
-                    **self.uniforms(scene, settings)}
+        self.uni = self._uniforms(scene, settings)
         self.sun_table = self._table(SunTable, "SUN_TABLE", specs, scene)
         self.env_table = self._table(EnvTable, "DROPLET_FLAT", specs, scene)
         self.medium_tables = self._medium_tables(specs, scene)
         if self.medium is not None:
             self.medium.bake_light(ctx, self.defs, self.uni, self.env_table,
                                    scene.droplets.radii, self.trace)
-        d = scene.droplets
-        self.groups_ = []
         # run.json's defines: the shared ones and every group's own (SUN_TABLE, ...)
         self.defines_used = sorted({k for k, v in self.defs.items() if v} |
                                    {k for sp in specs if len(sp.ids)
                                     for k, v in sp.defines.items() if v})
+        self._droplet_programs(specs, scene.droplets)
+        self._screen_programs(settings)
+
+    def _defines(self, scene, settings) -> dict:
+        """The shading library's switches shared by every group's programs."""
+        m, sun = scene.material, scene.sun
+        return {"HAS_ENV": self.opaque.has_env, "HAS_SUN": max(sun.irradiance) > 0,
+                "HAS_DIFFUSE": m.diffuse_weight > 0,
+                "HAS_ABSORPTION": max(m.absorption) > 0,
+                "COMPOSITE_OPAQUE": settings["composite"] == "opaque",
+                "PATHS_FIRST": settings["refracted_paths"] == "first",
+                "COVERAGE_ANALYTIC": settings["coverage"] == "analytic",
+                "LOCAL_SCREEN": "screen" in settings["local_env"],
+                "LOCAL_PROBE": "probe" in settings["local_env"],
+                "LOCAL_TRACE": (self.trace is not None
+                                and settings["local_env"] == "trace"),
+                "OCCLUDER_SHADOW": (self.trace is not None and max(sun.irradiance) > 0
+                                    and settings["sun_shadow"] == "occluders"),
+                "ADAPTIVE_PEEL": settings["peel_epsilon"] > 0,
+                "INTERDROPLET": settings["interdroplet"] == "medium",
+                "ABUFFER": settings["depth_order"] == "abuffer",
+                # the droplet index per texel is read only by the cascade's peel layers
+                "WRITE_ID": (settings["culling"] == "cascade"
+                             and settings["depth_order"] == "peel"),
+                "SHADE_GRID": ({1: None, 4: 2, 9: 3}[settings["shade_samples"]]
+                               if settings["coverage"] == "analytic" else None),
+                **self.defines(settings)}
+
+    def _uniforms(self, scene, settings) -> dict:
+        m, sun = scene.material, scene.sun
+        return {**camera_uniforms(scene), "u_frustum": frustum_uniform(scene),
+                "u_ior": m.ior, "u_rough": m.roughness,
+                "u_sun_dir": tuple(np.asarray(sun.direction) / np.linalg.norm(sun.direction)),
+                "u_sun_E": sun.irradiance, "u_diffuse": m.diffuse_weight,
+                "u_chi": m.absorption, "u_size": self.size,
+                "u_inv_view_proj": inv_view_proj(scene),
+                **(self.probe.uniforms() if self.probe is not None else {}),
+                **(self.trace.uniforms if self.trace is not None else {}),
+                **(self.medium.uniforms if self.medium is not None else {}),
+                **self._peel_uniforms(settings),
+                **self.uniforms(scene, settings)}
+
+    def _droplet_programs(self, specs, d):
+        ctx = self.ctx
+        self.groups_ = []
         for spec in specs:
             if len(spec.ids) == 0:
                 continue
@@ -287,6 +300,11 @@ class GLDropletBackend(Backend):
             self.groups_.append(DropletGroup(spec.name, spec.ids, spec.draw_mode, vbo, progs))
         if self.groups_:                 # an empty scene has no droplet program
             set_uniforms([p for g in self.groups_ for p in g.progs], self.uni)
+
+    def _screen_programs(self, settings):
+        """The full-screen passes: compose (a peel layer over what is accumulated) and
+        resolve (the supersampled layers or the A-buffer's lists to the output)."""
+        ctx = self.ctx
         opaque = self.defs["COMPOSITE_OPAQUE"]
         self.compose = {first: program(ctx, {"FIRST": first, "COMPOSITE_OPAQUE": opaque},
                                        vertex_shader="fullscreen.vert",

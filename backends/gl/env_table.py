@@ -8,8 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-import shaders
-from . import UNIT, bake_cache, compute, device_string
+from . import UNIT, bake_cache
 from .sun_table import MAX_BINS, radius_bins
 
 POLAR = 64            # texels over 0..180 degrees from +y (the average is smooth in it)
@@ -42,26 +41,8 @@ class EnvTable:
         shape = (polar, self.bins)
         self.shape = shape
         self.uniforms = {"u_env_table_r": r_uniform, "u_env_table_bins": self.bins}
-        self.key = bake_cache.key("env_table.comp", shaders.source("env_table.comp", defs),
-                                  sorted(values.items()), shape, inputs, device_string(ctx))
-        cached = bake_cache.lookup(self.key)
-        if cached is not None:
-            self.color, self.transmit = (bake_cache.upload(ctx, shape, a) for a in cached)
-            return
-        prog = compute(ctx, "env_table.comp", defs)
-        for k, v in values.items():
-            if prog.get(k, None) is not None:     # optimised out when the scene lacks it
-                prog[k].value = v
-        self.color = ctx.texture(shape, 4, dtype="f4")
-        self.transmit = ctx.texture(shape, 4, dtype="f4")
-        for t in (self.color, self.transmit):
-            t.repeat_x = t.repeat_y = False
-        self.color.bind_to_image(0, read=False, write=True)
-        self.transmit.bind_to_image(1, read=False, write=True)
-        prog.run(*shape)
-        ctx.memory_barrier()
-        bake_cache.store(self.key, tuple(np.frombuffer(t.read(), np.float32).copy()
-                                         for t in (self.color, self.transmit)))
+        self.key, (self.color, self.transmit) = bake_cache.bake(
+            ctx, "env_table.comp", defs, values, shape, 2, (inputs,))
 
     def read(self) -> tuple[np.ndarray, np.ndarray]:
         """(colour, transmittance), each (bins, polar, 3) float32, for tests."""

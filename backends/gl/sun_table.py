@@ -7,8 +7,7 @@ import math
 
 import numpy as np
 
-import shaders
-from . import bake_cache, compute, device_string
+from . import bake_cache
 
 ANGLES = 64           # texels over 0..180 degrees between view and sun direction
 MAX_BINS = 4          # radius bins (log-spaced) when the droplets absorb
@@ -39,22 +38,7 @@ class SunTable:
         self.angles = angles
         self.uniforms = {"u_sun_table_r": r_uniform, "u_sun_table_bins": self.bins}
         shape = (angles, self.bins)
-        self.key = bake_cache.key("sun_table.comp", shaders.source("sun_table.comp", defs),
-                                  sorted(values.items()), shape, device_string(ctx))
-        cached = bake_cache.lookup(self.key)
-        if cached is not None:
-            self.texture = bake_cache.upload(ctx, shape, cached[0])
-            return
-        prog = compute(ctx, "sun_table.comp", defs)
-        for k, v in values.items():
-            if prog.get(k, None) is not None:     # optimised out when the scene lacks it
-                prog[k].value = v
-        self.texture = ctx.texture(shape, 4, dtype="f4")
-        self.texture.repeat_x = self.texture.repeat_y = False
-        self.texture.bind_to_image(0, read=False, write=True)
-        prog.run(angles, self.bins, 1)
-        ctx.memory_barrier()
-        bake_cache.store(self.key, (np.frombuffer(self.texture.read(), np.float32).copy(),))
+        self.key, (self.texture,) = bake_cache.bake(ctx, "sun_table.comp", defs, values, shape, 1)
 
     def read(self) -> np.ndarray:
         """(bins, angles, 3) float32, for tests and measurements."""

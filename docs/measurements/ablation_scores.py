@@ -8,7 +8,8 @@ import json
 import sys
 from pathlib import Path
 
-from harness import droplet_metrics as dm, evaluate
+from harness.score import droplet_metrics as dm
+from harness.run import evaluate
 
 root = Path(sys.argv[1])
 out = csv.writer(sys.stdout)

@@ -12,7 +12,8 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
-from harness import converge, droplet_metrics as dm  # noqa: E402
+from harness.gt import converge  # noqa: E402
+from harness.score import droplet_metrics as dm  # noqa: E402
 
 DRAWS = 4        # random partitions per group size (SSIM of the frame each: 0.1 s)
 

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
-from harness.metrics import ssim  # noqa: E402
+from harness.score.metrics import ssim  # noqa: E402
 
 BANDS = ((0.01, 0.3), (0.3, 0.9), (0.9, 1.01), (0.01, 1.01))
 print("point,coverage_band,weight,ssim_seed1_seed0,ssim_gl_seed0,ssim_gl_mean_of_seeds,"

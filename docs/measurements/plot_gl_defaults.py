@@ -10,7 +10,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from harness.charts import _plain_log_axis, pareto  # noqa: E402
+from harness.report.charts import _plain_log_axis, pareto  # noqa: E402
 
 HERE = Path(__file__).parent
 NAME = "gl-defaults-tire-spray-1e4-640x360"

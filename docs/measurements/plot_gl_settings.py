@@ -9,7 +9,7 @@ import matplotlib.ticker
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from harness.report import pareto  # noqa: E402
+from harness.report.charts import pareto  # noqa: E402
 
 HERE = Path(__file__).parent
 doc = json.loads((HERE / "gl-settings-tire-spray-640x360.json").read_text())

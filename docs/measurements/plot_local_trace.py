@@ -11,7 +11,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from harness.charts import _plain_log_axis, pareto  # noqa: E402
+from harness.report.charts import _plain_log_axis, pareto  # noqa: E402
 
 HERE = Path(__file__).parent
 DEFAULTS = {"shade_lod_px": "2", "local_env": "cubemap", "interdroplet": "none",

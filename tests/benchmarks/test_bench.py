@@ -20,8 +20,9 @@ SIZES = [pytest.param(1000, id="1e3"), pytest.param(10_000, id="1e4", marks=pyte
 
 def _gt_ssim(scene, image):
     """Droplet SSIM against a cached GT of this scene (run/sweep defaults), if one exists."""
-    from harness import gt_cache, metrics
-    from backends.mitsuba_gt import MitsubaBackend
+    from harness.jobs import cache as gt_cache
+    from harness.score import metrics
+    from backends.mitsuba.backend import MitsubaBackend
     try:
         b = MitsubaBackend()
         st = b.settings({"spp": 64, "seed": 0})
@@ -38,7 +39,7 @@ def _gt_ssim(scene, image):
 
 def _store_image(name, image):
     """DROPBENCH_BENCH_IMAGES=DIR: the frame's hash and a 4x-downsampled copy, for the image
-    gate (harness.ab.image_ssim); returns the file name, or None."""
+    gate (harness.regress.bench.image_ssim); returns the file name, or None."""
     folder = os.environ.get("DROPBENCH_BENCH_IMAGES")
     if not folder:
         return None
