@@ -162,10 +162,12 @@ def _gt_shards(tmp_path, spec, gt, sub, n=8, spp=16):
 def test_dropletpath_agrees_with_volpath_in_distribution(tmp_path):
     """The analytic Beer-Lambert integrator against Mitsuba's volpath with an albedo-0
     medium (same expectation, transmittance sampled): a GT regression test in the sense
-    of the z-test. A big absorbing droplet, where the two differ most in variance."""
+    of the z-test. A big absorbing droplet, where the two differ most in variance. Both with
+    the sun path traced (volpath has no sun estimator)."""
     close = frozen(tmp_path / "scene", "hard-cases:close-corner", None, 0, (64, 36))
-    dp, (m1, v1) = _gt_shards(tmp_path, close, {**GT, "integrator": "dropletpath"}, "dp")
-    vp, (m2, v2) = _gt_shards(tmp_path, close, {**GT, "integrator": "volpath"}, "vp")
+    pt = {**GT, "sun": "pathtraced"}
+    dp, (m1, v1) = _gt_shards(tmp_path, close, {**pt, "integrator": "dropletpath"}, "dp")
+    vp, (m2, v2) = _gt_shards(tmp_path, close, {**pt, "integrator": "volpath"}, "vp")
     assert cv.z_test(m1, v1, m2, v2, dof=7)["passed"]
     mask = np.load(tmp_path / "dp" / "shard-900" / "coverage.npy") > 0.5
     assert mask.sum() > 100
@@ -180,7 +182,7 @@ def test_dropletpath_agrees_with_volpath_in_distribution(tmp_path):
     sc = scene_io.load(close["scene"])
     scene_io.save(dc.replace(sc, material=dc.replace(
         sc.material, absorption=tuple(0.5 * a for a in sc.material.absorption))), clear)
-    hp, _ = _gt_shards(tmp_path, {"scene": str(clear)}, {**GT, "integrator": "dropletpath"},
+    hp, _ = _gt_shards(tmp_path, {"scene": str(clear)}, {**pt, "integrator": "dropletpath"},
                        "half")
     d3 = hp[:, mask].mean(axis=1)
     assert np.any(np.abs(d3.mean(0) - d2.mean(0)) > 4 * se)

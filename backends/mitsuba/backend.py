@@ -2,6 +2,7 @@
 (the dropletpath integrator, or volpath) after the translation of translate.py."""
 from __future__ import annotations
 
+import math
 import time
 from functools import lru_cache
 from pathlib import Path
@@ -10,7 +11,8 @@ import numpy as np
 
 from scenes import Scene
 from ..base import Backend, Frame, Option, cpu_model
-from . import translate, variants
+from . import sun_nee, translate, variants
+from .environment import sun_envmap
 from .variants import VARIANTS, select_variant
 
 
@@ -41,6 +43,17 @@ class MitsubaBackend(Backend):
                            str, choices=("mesh", "exact")),
         "mesh_tol_px": Option(0.1, "icosphere silhouette error allowed, in pixels", float,
                               lo=1e-4, hi=10),
+        "sun": Option("nee", "how the sun's light through the first droplet a camera ray meets "
+                      "is estimated: 'nee' (each order found per droplet and splatted where it "
+                      "leaves, sun_nee.py; the path tracer does the rest) or 'pathtraced' (met "
+                      "by chance, as every other path: the cross-check)", str,
+                      choices=("nee", "pathtraced")),
+        "sun_polarisation": Option("fresnel", "with sun = nee: Fresnel of the sun's orders per "
+                                   "polarisation ('fresnel', as light is) or averaged at each "
+                                   "interface ('rgb', as the path tracer's RGB mode has it)",
+                                   str, choices=("fresnel", "rgb")),
+        "sun_rays": Option(sun_nee.RAYS, "with sun = nee: rays traced at one sphere to measure "
+                           "the orders' table", int, lo=1 << 12, hi=1 << 26),
         "variant": Option("auto", "Mitsuba variant", str, choices=("auto",) + VARIANTS),
         "coverage_spp": Option(16, "spp of the droplet-coverage mask rendered with the first "
                                "frame (0 = none)", int, lo=0, hi=4096),
@@ -76,14 +89,48 @@ class MitsubaBackend(Backend):
         if settings["ablation"] != "none" and settings["integrator"] != "dropletpath":
             from scenes import InputError
             raise InputError("--set ablation", "needs integrator=dropletpath")
+        self.nee = (settings["sun"] == "nee" and max(scene.sun.irradiance) > 0
+                    and scene.count > 0)
+        if self.nee and settings["integrator"] != "dropletpath":
+            from scenes import InputError
+            raise InputError("--set integrator", "volpath has no sun estimator: add "
+                             "sun=pathtraced to compare it")
         t = time.perf_counter()
+        self.table = self._sun_table() if self.nee else None
         self.mi_scene = mi.load_dict(self._scene_dict())
+        bounce = None
         if settings["ablation"] != "none":
             # the scene a path continues in after its camera ray met a droplet
-            self.mi_scene.integrator().bounce_scene = mi.load_dict(
-                self._scene_dict(occluders=False))
+            bounce = mi.load_dict(self._scene_dict(occluders=False))
+            self.mi_scene.integrator().bounce_scene = bounce
+        self.sun_image = self._sun_glints(bounce) if self.nee else None
         self.load_ms = (time.perf_counter() - t) * 1e3
         self.frame_index = 0
+
+    # -- the sun through the first droplet (sun = nee) -----------------------------------------
+    def _sun_table(self):
+        import json
+        m, mi = self.scene.material, self.mi
+        return sun_nee.cached_table(mi, json.dumps(translate.droplet_bsdf(m), sort_keys=True),
+                                    m.ior, math.radians(self.scene.sun.angular_radius_deg),
+                                    self.s["sun_polarisation"] == "fresnel", self.s["sun_rays"])
+
+    def _sun_glints(self, bounce):
+        """The estimator's image (the same every frame: it has no noise), and the integrator
+        told which paths are now the estimator's."""
+        mi, scene = self.mi, self.scene
+        integ = self.mi_scene.integrator()
+        integ.sun_orders = self.table.orders
+        integ.sun_emitter = mi.load_dict({"type": "envmap",
+                                          "bitmap": mi.Bitmap(sun_envmap(scene, sky=False))})
+        g = sun_nee.glints(scene, self.table, translate.droplet_offsets(scene, self.s))
+        to_sun = -np.asarray(scene.sun.direction, np.float64)
+        to_sun /= np.linalg.norm(to_sun)
+        sun_scene = {"none": self.mi_scene, "envonly": bounce,
+                     "isolated": None}[self.s["ablation"]]
+        seen = sun_nee.visible(mi, g, scene.camera.position, to_sun, self.mi_scene, sun_scene)
+        self.counts.update(sun_orders=self.table.orders, sun_glints=int(seen.sum()))
+        return sun_nee.splat(g, seen, scene.camera.resolution)
 
     def _scene_dict(self, **kw):
         return translate.scene_dict(self.mi, self.scene, self.s, self.counts, **kw)
@@ -117,6 +164,8 @@ class MitsubaBackend(Backend):
         seed = self.s["seed"] + self.frame_index * 1_000_003   # fresh noise per frame
         self.frame_index += 1
         img, wall, compile_ms = self._render(self.mi_scene, seed)
+        if self.sun_image is not None:
+            img[..., :3] += self.sun_image
         timings = {"compile": compile_ms, "render": max(wall - compile_ms, 0.0)}
         return Frame(img[..., :3], timings, dict(self.counts), self.device,
                      extra={"spp": self.s["spp"], "seed": seed})

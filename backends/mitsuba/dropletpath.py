@@ -47,6 +47,12 @@ class DropletPath(mi.SamplingIntegrator):
                               props.get("chi_b", 0.0))
         self.ablation = props.get("ablation", "none")
         self.bounce_scene = None
+        # sun = nee (sun_nee.py): paths that met only their first droplet and reach the sun
+        # after at most sun_orders chords in it are the estimator's, so they get no sun here;
+        # sun_emitter (the sun's disc alone, set after loading) says how much of the
+        # environment's radiance in a direction is the sun's. -1: every path gets the sun.
+        self.sun_orders = props.get("sun_orders", -1)
+        self.sun_emitter = None
 
     def sample(self, scene, sampler, ray, medium=None, active=True):
         if self.ablation == "none":
@@ -74,6 +80,8 @@ class DropletPath(mi.SamplingIntegrator):
         prev_si = dr.zeros(mi.SurfaceInteraction3f)
         prev_pdf = mi.Float(1.0)
         prev_delta = mi.Bool(True)
+        first_only = mi.Bool(False)      # every vertex so far on the camera ray's droplet
+        prev_no_sun = mi.Bool(False)     # the vertex the ray left is the estimator's
         while dr.hint(active, max_iterations=self.max_depth, label="dropletpath"):
             # isolated: a ray that has left a droplet meets nothing but the environment (it
             # cannot meet its own convex droplet again); inside, it meets its own surface
@@ -82,7 +90,9 @@ class DropletPath(mi.SamplingIntegrator):
                                      coherent=(depth == 0), active=look)
             # a camera ray that starts inside a droplet (the near plane cuts it) meets the
             # droplet's surface from behind: its first segment was inside
-            inside |= (depth == 0) & si.is_valid() & (dr.dot(si.n, ray.d) > 0)
+            arrived_inside = inside
+            from_inside = (depth == 0) & si.is_valid() & (dr.dot(si.n, ray.d) > 0)
+            inside |= from_inside
             # the segment just travelled: exact transmittance inside a droplet (a ray
             # that leaves a droplet without a hit is a leak: it carries nothing)
             tr = dr.select(si.is_valid(), dr.exp(-self.chi * dr.select(si.is_valid(), si.t, 0)),
@@ -92,18 +102,13 @@ class DropletPath(mi.SamplingIntegrator):
             # emitter hit by the BSDF-sampled ray, MIS-weighted against emitter sampling
             ds = mi.DirectionSample3f(scene, si=si, ref=prev_si)
             mis = mis_weight(prev_pdf, scene.pdf_emitter_direction(prev_si, ds, ~prev_delta))
-            L += beta * mis * ds.emitter.eval(si, active)
+            L += beta * mis * self.escape_less_sun(si, ds.emitter.eval(si, active),
+                                                   active & prev_no_sun)
+            first_only, no_sun = self.estimators_vertex(si, depth, first_only,
+                                                        arrived_inside, from_inside)
             active_next = (depth + 1 < self.max_depth) & si.is_valid()
-            # emitter sampling (isolated: a shadow ray leaving the droplet is never blocked,
-            # one into it is blocked by the droplet's far wall)
-            active_em = active_next & mi.has_flag(bsdf.flags(), mi.BSDFFlags.Smooth)
-            ds, em_w = scene.sample_emitter_direction(si, sampler.next_2d(), not isolated,
-                                                      active_em)
-            em_w = dr.select(dr.dot(ds.d, si.n) > 0, em_w, 0) if isolated else em_w
-            active_em &= ds.pdf != 0.0
-            val, pdf = bsdf.eval_pdf(ctx, si, si.to_local(ds.d), active_em)
-            mis_em = dr.select(ds.delta, 1, mis_weight(ds.pdf, pdf))
-            L += dr.select(active_em, beta * mis_em * val * em_w, 0)
+            L += beta * self.emitter_sample(scene, si, bsdf, ctx, sampler, isolated,
+                                            active_next, no_sun)
             # continue the path
             bs, w = bsdf.sample(ctx, si, sampler.next_1d(), sampler.next_2d(), active_next)
             ray = si.spawn_ray(si.to_world(bs.wo))
@@ -113,15 +118,61 @@ class DropletPath(mi.SamplingIntegrator):
             prev_si = dr.detach(si, True)
             prev_pdf = bs.pdf
             prev_delta = mi.has_flag(bs.sampled_type, mi.BSDFFlags.Delta)
-            bmax = dr.max(beta)
-            active_next &= bmax != 0
-            rr_prob = dr.minimum(bmax * dr.square(eta), 0.95)
-            rr = depth >= self.rr_depth
-            beta[rr] *= dr.rcp(rr_prob)
-            active_next &= ~rr | (sampler.next_1d() < rr_prob)
+            prev_no_sun = no_sun
+            beta, active_next = self.roulette(beta, eta, depth, sampler, active_next)
             depth[si.is_valid()] += 1
             active = active_next
         return L, depth != 0, []
+
+    def emitter_sample(self, scene, si, bsdf, ctx, sampler, isolated, active, no_sun):
+        """Emitter sampling, MIS-weighted (isolated: a shadow ray leaving the droplet is never
+        blocked, one into it is blocked by the droplet's far wall)."""
+        active_em = active & mi.has_flag(bsdf.flags(), mi.BSDFFlags.Smooth)
+        ds, em_w = scene.sample_emitter_direction(si, sampler.next_2d(), not isolated,
+                                                  active_em)
+        em_w = dr.select(dr.dot(ds.d, si.n) > 0, em_w, 0) if isolated else em_w
+        active_em &= ds.pdf != 0.0
+        em_w = self.sample_less_sun(si, ds, em_w, active_em & no_sun)
+        val, pdf = bsdf.eval_pdf(ctx, si, si.to_local(ds.d), active_em)
+        mis_em = dr.select(ds.delta, 1, mis_weight(ds.pdf, pdf))
+        return dr.select(active_em, mis_em * val * em_w, 0)
+
+    def roulette(self, beta, eta, depth, sampler, active):
+        bmax = dr.max(beta)
+        active &= bmax != 0
+        rr_prob = dr.minimum(bmax * dr.square(eta), 0.95)
+        rr = depth >= self.rr_depth
+        beta = dr.select(rr, beta * dr.rcp(rr_prob), beta)
+        return beta, active & (~rr | (sampler.next_1d() < rr_prob))
+
+    # -- sun = nee: the paths that are the estimator's get no sun ---------------------------
+    def estimators_vertex(self, si, depth, first_only, arrived_inside, from_inside):
+        """(on the camera ray's droplet only, and is this vertex the estimator's): a path
+        stays on its first droplet while it travels inside it (a camera inside one is left
+        to the path tracer); sunlight reaching it here has crossed `depth` chords."""
+        droplet = si.is_valid() & (si.shape.emitter() == None)               # noqa: E711
+        first_only = dr.select(depth == 0, droplet & ~from_inside,
+                               first_only & arrived_inside & si.is_valid())
+        if self.sun_orders < 0:
+            return first_only, mi.Bool(False)
+        return first_only, first_only & (depth <= self.sun_orders)
+
+    def escape_less_sun(self, si, Le, no_sun):
+        """A BSDF sample that left the estimator's vertex and escaped: its environment
+        radiance less the sun's disc (the same texels: exact)."""
+        if self.sun_emitter is None:
+            return Le
+        cut = no_sun & ~si.is_valid()
+        return dr.select(cut, dr.maximum(Le - self.sun_emitter.eval(si, cut), 0), Le)
+
+    def sample_less_sun(self, si, ds, em_w, no_sun):
+        """An emitter sample from the estimator's vertex: the environment's less the sun."""
+        if self.sun_emitter is None:
+            return em_w
+        env = mi.has_flag(ds.emitter.flags(), mi.EmitterFlags.Infinite)
+        cut = no_sun & env & (dr.max(em_w) > 0)
+        less = em_w - self.sun_emitter.eval_direction(si, ds, cut) / ds.pdf
+        return dr.select(cut, dr.maximum(less, 0), em_w)
 
     def aov_names(self):
         return []

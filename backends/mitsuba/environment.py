@@ -12,9 +12,10 @@ from scenes import environment as envmod
 MAX_ENV_WIDTH = 8192       # 8192 x 4096 RGB float32 = 400 MB; finer only costs memory
 
 
-def sun_envmap(scene: Scene, min_width: int = envmod.LATLONG_SIZE[0]):
-    """The lat-long bake plus a disk of the sun's angular radius whose integrated irradiance
-    (on a plane facing it) equals the scene's sun irradiance. Texels are small against the disk (4 across its radius, up to MAX_ENV_WIDTH:
+def sun_envmap(scene: Scene, min_width: int = envmod.LATLONG_SIZE[0], sky: bool = True):
+    """The lat-long bake (sky=False: black, the sun alone) plus a disk of the sun's angular
+    radius whose integrated irradiance (on a plane facing it) equals the scene's sun
+    irradiance. Texels are small against the disk (4 across its radius, up to MAX_ENV_WIDTH:
     a 0.1 degree sun gets 2.3) so the disk is resolved; the irradiance is exact whatever the
     texel count. Baked in bands of rows and painted only near the sun, so memory stays at the
     image's own size."""
@@ -25,7 +26,7 @@ def sun_envmap(scene: Scene, min_width: int = envmod.LATLONG_SIZE[0]):
     height = width // 2
     env = scene.environment
     img = np.zeros((height, width, 3), np.float32)
-    if env.type != "none":
+    if sky and env.type != "none":
         for r0 in range(0, height, 256):
             rows = range(r0, min(r0 + 256, height))
             img[r0:rows.stop] = envmod.radiance(env, envmod.latlong_dirs(width, height, rows))

@@ -9,7 +9,7 @@ import numpy as np
 
 from scenes import Scene
 from .environment import sun_envmap
-from .geometry import droplet_mesh
+from .geometry import droplet_levels, droplet_mesh, icosphere
 
 BLACK = {"type": "diffuse", "reflectance": {"type": "rgb", "value": 0.0}}
 
@@ -135,3 +135,12 @@ def scene_dict(mi, scene: Scene, s: dict, counts: dict, coverage=False, occluder
         d.update(_droplets(mi, scene, s, coverage, counts))
     return d
 
+
+def droplet_offsets(scene: Scene, s: dict) -> np.ndarray:
+    """Per droplet, in radii: how far outside the exact sphere a ray must start to be outside
+    the droplet as rendered (an icosphere's facets lie within +-e/2 of the sphere, e its
+    level's geometric error: geometry.mean_scale)."""
+    if s["geometry"] == "exact":
+        return np.full(scene.count, 1e-3)
+    errs = np.array([icosphere(k)[2] for k in range(7)])
+    return 0.5 * errs[droplet_levels(scene, s["mesh_tol_px"])] * 1.05 + 1e-3

@@ -183,7 +183,9 @@ def converge(scene_spec, gt: dict, out_root: Path, target=DEFAULTS["target"],
             want = min(want, int((time_budget_s - elapsed) * have / elapsed))
         if want <= 0:
             break
-        jobs = [shard_job(scene_spec, gt, base_seed + have + i, shard_spp, out_root,
+        # the request's own seed moves every shard's: a second GT of other noise (gt-set seed=)
+        jobs = [shard_job(scene_spec, gt, base_seed + int(gt.get("seed", 0)) + have + i,
+                          shard_spp, out_root,
                           coverage=have + i == 0) for i in range(want)]
         dirs += run_shards(jobs, client, timeout_s, resources=resources)
         if mask is None:

@@ -75,14 +75,16 @@ def converging_gt(ref, gt: dict, point_dir: Path, timeout_s, progress=None, clie
     return [entry], conv, floor
 
 
-def gt_status(gt: dict, conv: dict | None, floor: dict | None) -> dict:
+def gt_status(gt: dict, conv: dict | None, floor: dict | None, entries=()) -> dict:
     """Did the reference converge? A fixed-spp GT counts as converged when its seed-vs-seed
-    floor reaches GT_TARGET."""
+    floor reaches GT_TARGET. 'sun': how its renders estimated the sun through the first
+    droplet (the Mitsuba setting: 'nee' or 'pathtraced')."""
     f = (floor or {}).get("ssim_droplets")
     if f is None:
         f = (floor or {}).get("ssim")
+    sun = next((e["settings"].get("sun") for e in entries if e.get("settings")), None)
     if conv is not None:
         return {"mode": "converge", **{k: v for k, v in conv.items() if k != "history"},
-                "floor_droplets": f}
+                "floor_droplets": f, "sun": sun}
     return {"mode": "fixed", "spp": gt.get("spp"), "target": GT_TARGET, "estimator": "mean",
-            "floor_droplets": f, "converged": f is not None and f >= GT_TARGET}
+            "floor_droplets": f, "converged": f is not None and f >= GT_TARGET, "sun": sun}

@@ -200,6 +200,8 @@ def gt_sentence(p) -> Markup:
            f"mean of {st.get('shards')} shards" if st["mode"] == "converge"
            else "one render; floor from a second seed")
     took = f", {st['seconds']:.0f} s" if st.get("seconds") is not None else ""
+    took += {"nee": ", the sun through each droplet found per order (sun = nee)",
+             "pathtraced": ", the sun met by chance (sun = pathtraced)"}.get(st.get("sun"), "")
     state = ("converged" if st["converged"] else
              '<b class=bad>NOT converged</b> (errors near its floor measure its noise)')
     note = f" <b class=bad>{E(st['estimator_note'])}</b>." if st.get("estimator_note") else ""

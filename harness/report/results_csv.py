@@ -27,6 +27,7 @@ def rows(points: list[dict]) -> list[dict]:
                 "scene": scene.get("id") if isinstance(scene, dict) else scene,
                 **{f"grid.{k}": v for k, v in (p.get("values") or {}).items()},
                 "gt.spp": (p.get("gt_status") or {}).get("spp"),
+                "gt.sun": (p.get("gt_status") or {}).get("sun"),
                 "gt.converged": (p.get("gt_status") or {}).get("converged"),
                 "gt.floor_ssim_cov": (p.get("floor") or {}).get("ssim_cov"),
                 "gt.floor_converges": (p.get("floor") or {}).get("converges"),

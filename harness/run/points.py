@@ -154,7 +154,7 @@ def _score_and_write(point_dir: Path, point: dict, halves=None) -> dict:
                                    point["references"], point["gt_convergence"], halves))
     if point["gt"] is not None:
         point["gt_status"] = gtref.gt_status(point["gt"], point["gt_convergence"],
-                                             point["noise_floor"])
+                                             point["noise_floor"], point["gt_entries"])
     else:
         point["gt_status"] = None
     output.write_json(Path(point_dir) / "point.json", point)

@@ -1,0 +1,396 @@
+"""The sun through the first droplet, by order, found instead of sampled (sun = 'nee').
+
+A path tracer meets a droplet's sun glint only by chance: each order p (p = 0 reflection,
+p = 1 straight through, p = 2 the primary rainbow, ...) leaves the droplet toward the camera
+from one small spot, ~1e-4 of its disc, so every hit is a rare, huge sample. For a sphere and
+a distant sun the spot and its light are fixed by the view and the sun (van de Hulst), so this
+module computes them once per droplet and splats them, and the integrator (dropletpath) leaves
+out exactly those paths: the ones that met only their first droplet and reach the sun after
+p <= P internal chords.
+
+The magnitudes are Mitsuba's own (`measure`): parallel sun rays, their directions spread over
+the sun's disc, are traced at one isolated unit sphere with the scene's droplet BSDF
+(roughness and Fresnel as the path tracer has them). Each ray that leaves is binned by order,
+branch (the two rays that meet at a rainbow) and scattering angle, with its internal path
+length (absorption is applied per droplet and channel, exp(-chi r L)) and its entry and exit
+points. RGB mode averages Fresnel over polarisations at each interface; with polarisation =
+'fresnel' each ray's weight is corrected by the float64 ratio of the per-polarisation product
+to the averaged one (it matters for p = 3: the secondary bow). Visibility toward the sun (from
+the entry point) and toward the camera (from the exit point) is traced by Mitsuba in the
+rendered scene."""
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+MAX_ORDER = 12              # chords traced; what is still inside after them is dropped
+MIN_ORDERS = 3              # orders carried at least (p = 0 ... 3) ...
+REMAINDER = 0.005           # ... and more until the energy left in the higher ones is below this
+SMOOTH_FROM = 4             # orders from here on are grazing rays, few and so noisy: their
+SMOOTH_BINS = 7             # table is a moving average over this many bins (2.6 degrees)
+POLARISED_ORDERS = 3        # the per-polarisation correction up to p = 3 (the secondary bow);
+                            # higher orders are grazing rays whose ratio grows as 2^p where a
+                            # rough surface mixes the polarisations: Fresnel as the path tracer
+BINS = 480                  # scattering angle 0 ... 180 degrees in 0.375 degree bins
+SPREAD = 16                 # bins of where on the sphere the light leaves, across its direction
+RAYS = 1 << 21
+STOP = 1e-4                 # the trace ends once the power still inside is below this share
+# planted faults, for the tests that must fail with them: 'fresnel' (every reflectance 10 %
+# high), 'order1' (p = 1 dropped), 'visibility' (no visibility test)
+FAULT = "DROPBENCH_SUN_FAULT"
+
+
+@dataclass(frozen=True)
+class Table:
+    """Per order p, branch b and scattering-angle bin, for a unit sphere under unit irradiance:
+    intensity (W/sr), split by where the light leaves along e_theta (the direction the
+    scattering angle grows in: a camera at distance d from a droplet of radius r sees the
+    light that left from x at the angle theta - (r/d) x.e_theta, which matters for resolved
+    droplets, r/d ~ 0.01 rad, on a steep phase function); mean internal path length (radii);
+    mean exit and entry points on the unit sphere in the frame (u: the light's travel
+    direction, e_phi: toward the exit direction's side, e_perp = u x e_phi)."""
+    orders: int                 # P: orders 0 ... P are carried
+    intensity: np.ndarray       # (P + 1, 2, SPREAD, BINS)
+    chord: np.ndarray           # (P + 1, 2, BINS)
+    exit: np.ndarray            # (P + 1, 2, BINS, 3)
+    entry: np.ndarray           # (P + 1, 2, BINS, 3)
+    remainder: float            # share of the scattered energy in orders above P
+    scattered: float            # total scattered power of the unit sphere (pi when lossless)
+
+
+def fresnel_sp(cos_i: np.ndarray, eta: float):
+    """Reflectances (R_s, R_p) of a smooth interface from outside (float64)."""
+    sin_t = np.sqrt(np.clip(1 - cos_i ** 2, 0, 1)) / eta
+    cos_t = np.sqrt(np.clip(1 - sin_t ** 2, 0, 1))
+    rs = (cos_i - eta * cos_t) / (cos_i + eta * cos_t)
+    rp = (eta * cos_i - cos_t) / (eta * cos_i + cos_t)
+    return rs ** 2, rp ** 2
+
+
+def polarisation_ratio(p: np.ndarray, cos_i: np.ndarray, eta: float, polarised=True,
+                       scale=1.0) -> np.ndarray:
+    """Order p's Fresnel product per polarisation, averaged (polarised=False: of the averaged
+    interfaces), with every reflectance times `scale` (a planted fault), over the product of
+    the averaged interfaces (what RGB mode computes)."""
+    rs, rp = fresnel_sp(cos_i, eta)
+    ra = 0.5 * (rs + rp)
+    if not polarised:
+        rs = rp = ra
+    rs, rp = np.minimum(rs * scale, 1), np.minimum(rp * scale, 1)
+    q = np.maximum(p - 1, 0)
+    pol = np.where(p == 0, 0.5 * (rs + rp),
+                   0.5 * ((1 - rs) ** 2 * rs ** q + (1 - rp) ** 2 * rp ** q))
+    avg = np.where(p == 0, ra, (1 - ra) ** 2 * ra ** q)
+    return pol / np.maximum(avg, 1e-300)
+
+
+def caustic_cos(p: int, eta: float) -> float | None:
+    """cos of the entry angle whose order-p ray is the rainbow ray (extremal deflection)."""
+    if p < 2:
+        return None
+    c2 = (eta * eta - 1) / (p * p - 1)
+    return math.sqrt(c2) if 0 < c2 < 1 else None
+
+
+def _launch(mi, n, sun_radius, seed):
+    """n rays along +z through a disc of radius 1.05 at z = -2, directions uniform over the
+    sun's cone; weight per ray: its share of the power of unit irradiance on that disc. Origin
+    and direction come from a scrambled Sobol sequence: how many rays a scattering-angle bin
+    gets is then nearly exact, and the table's noise is the roughness's alone."""
+    from scipy.stats import qmc
+    q = qmc.Sobol(4, scramble=True, seed=seed).random(n)
+    area = math.pi * 1.05 ** 2
+    rho = np.sqrt(q[:, 0]) * 1.05
+    a = q[:, 1] * 2 * math.pi
+    cos_g = 1 - q[:, 2] * (1 - math.cos(sun_radius))
+    sin_g = np.sqrt(1 - cos_g ** 2)
+    b = q[:, 3] * 2 * math.pi
+    d = np.stack([sin_g * np.cos(b), sin_g * np.sin(b), cos_g], 1)
+    o = np.stack([rho * np.cos(a), rho * np.sin(a), np.full(n, -2.0)], 1)
+    w = area / n * cos_g / cos_g.mean()
+    return mi.Ray3f(mi.Point3f(*o.T.astype(np.float32)), mi.Vector3f(*d.T.astype(np.float32))), w
+
+
+class _Bins:
+    """Sums per (order, branch, scattering-angle bin) of the power that leaves the sphere, and
+    of power x internal length, exit point, entry point (in the frame of the exit direction)."""
+
+    def __init__(self, ior, polarisation, fresnel_scale=1.0):
+        self.ior, self.pol, self.scale = ior, polarisation, fresnel_scale
+        self.size = (MAX_ORDER + 1) * 2 * BINS
+        self.sums = {k: np.zeros(self.size) for k in ("w", "w_pol", "len", "ex0", "ex1", "ex2",
+                                                         "en0", "en1", "en2")}
+        self.spread = np.zeros((MAX_ORDER + 1) * 2 * SPREAD * BINS)
+
+    def add(self, p, w, length, cos_in, exit_p, entry_p, d):
+        c = caustic_cos(p, self.ior)
+        branch = (cos_in < c).astype(np.int64) if c is not None else np.zeros(len(w), np.int64)
+        theta = np.arccos(np.clip(d[:, 2], -1, 1))
+        b = np.minimum((theta / math.pi * BINS).astype(np.int64), BINS - 1)
+        idx = (p * 2 + branch) * BINS + b
+        side = d[:, :2] / np.maximum(np.linalg.norm(d[:, :2], axis=1, keepdims=True), 1e-12)
+        pol = self.pol and p <= POLARISED_ORDERS
+        wp = (w * polarisation_ratio(np.full(len(w), p), cos_in, self.ior, pol, self.scale)
+              if pol or self.scale != 1 else w)
+        parts = {"w": w, "w_pol": wp, "len": wp * length}
+        for name, x in (("ex", exit_p), ("en", entry_p)):
+            coords = (x[:, 2], np.sum(x[:, :2] * side, 1), side[:, 0] * x[:, 1] - side[:, 1] * x[:, 0])
+            for j, c_j in enumerate(coords):
+                parts[f"{name}{j}"] = wp * c_j
+        for k, v in parts.items():
+            self.sums[k] += np.bincount(idx, v, self.size)
+        x_theta = np.cos(theta) * np.sum(exit_p[:, :2] * side, 1) - np.sin(theta) * exit_p[:, 2]
+        j = np.clip(((x_theta + 1) / 2 * SPREAD).astype(np.int64), 0, SPREAD - 1)
+        self.spread += np.bincount(((p * 2 + branch) * SPREAD + j) * BINS + b, wp,
+                                   len(self.spread))
+
+
+def _trace(mi, bsdf_dict, sun_radius, n, seed, bins: _Bins) -> float:
+    """Wavefront trace at the unit sphere, split at every interface (the reflected and the
+    transmitted ray both go on, each with its share): every ray adds to every order, so no
+    Fresnel choice adds noise. The light that leaves goes into `bins`; returns the power still
+    inside after MAX_ORDER chords."""
+    import drjit as dr
+    from scipy.stats import qmc
+    scene = mi.load_dict({"type": "scene", "drop": {"type": "sphere", "bsdf": bsdf_dict}})
+    bsdf = scene.shapes()[0].bsdf()
+    rng = np.random.default_rng(seed)
+    ray, w = _launch(mi, n, sun_radius, seed)
+    lobes = {}
+    for name, flag in (("R", mi.BSDFFlags.Reflection), ("T", mi.BSDFFlags.Transmission)):
+        lobes[name] = mi.BSDFContext()
+        lobes[name].type_mask = int(flag)
+    alive = np.ones(n, bool)
+    length = np.zeros(n)
+    cos_in, entry = None, None
+
+    def sample(ctx, si, hit):
+        # each interface's samples a scrambled Sobol set, shuffled over the rays (padded
+        # QMC): stratified as a set, independent of the origin's point
+        q = qmc.Sobol(3, scramble=True, seed=rng).random(n)[rng.permutation(n)].astype(np.float32)
+        bs, bw = bsdf.sample(ctx, si, mi.Float(q[:, 0]), mi.Point2f(q[:, 1], q[:, 2]),
+                             mi.Bool(hit))
+        wo = si.to_world(bs.wo)
+        return wo, np.where(hit, np.array(bw[0], np.float64), 0.0)
+
+    for chords in range(MAX_ORDER + 1):
+        si = scene.ray_intersect(ray, mi.Bool(alive))
+        hit = np.array(si.is_valid()) & alive
+        p_hit = np.array(si.p, np.float64).T
+        if chords == 0:
+            cos_in = np.abs(np.sum(np.array(ray.d, np.float64).T * np.array(si.n).T, 1))
+            entry = p_hit
+        else:
+            length += np.where(hit, np.array(si.t, np.float64), 0.0)
+        # outside (the entry) the reflection leaves; inside, the transmission does
+        wo_out, w_out = sample(lobes["R" if chords == 0 else "T"], si, hit)
+        wo_in, w_in = sample(lobes["T" if chords == 0 else "R"], si, hit)
+        out = hit & (w_out > 0)
+        bins.add(chords, (w * w_out)[out], length[out], cos_in[out], p_hit[out], entry[out],
+                 np.array(wo_out, np.float64).T[out])
+        w = w * w_in
+        alive = hit & (w > 0)
+        ray = si.spawn_ray(wo_in)
+        dr.eval(ray)
+        if w[alive].sum() < STOP * math.pi:
+            break
+    return float(w[alive].sum())
+
+
+@lru_cache(maxsize=8)
+def measure(mi, bsdf_key: str, ior: float, sun_radius: float, polarisation: bool,
+            rays: int = RAYS, seed: int = 0, fault: str = "") -> Table:
+    """The table for the droplet BSDF whose dict is json `bsdf_key`, measured by Mitsuba."""
+    import json
+    bins = _Bins(ior, polarisation, 1.1 if fault == "fresnel" else 1.0)
+    lost = _trace(mi, json.loads(bsdf_key), sun_radius, rays, seed, bins)
+    S = {k: v.reshape(MAX_ORDER + 1, 2, BINS) for k, v in bins.sums.items()}
+    per_order = S["w"].sum(axis=(1, 2))          # as the path tracer has them: P from these
+    total = per_order.sum() + lost
+    beyond = total - np.cumsum(per_order)
+    below = np.flatnonzero(beyond <= REMAINDER * total)
+    P = int(max(MIN_ORDERS, below[0] if len(below) else MAX_ORDER))
+    power = S["w_pol"][:P + 1]
+    safe = np.maximum(power, 1e-300)
+
+    def point(name):
+        x = np.stack([S[f"{name}{j}"][:P + 1] for j in range(3)], -1) / safe[..., None]
+        return x / np.maximum(np.linalg.norm(x, axis=-1, keepdims=True), 1e-12)
+
+    edges = np.linspace(0, math.pi, BINS + 1)
+    solid = 2 * math.pi * (np.cos(edges[:-1]) - np.cos(edges[1:]))
+    spread = bins.spread.reshape(MAX_ORDER + 1, 2, SPREAD, BINS)[:P + 1].copy()
+    if P >= SMOOTH_FROM:
+        from scipy.ndimage import uniform_filter1d
+        spread[SMOOTH_FROM:] = uniform_filter1d(spread[SMOOTH_FROM:], SMOOTH_BINS, axis=-1,
+                                                mode="nearest")
+    return Table(P, spread / solid, np.where(power > 0, S["len"][:P + 1] / safe, 0.0),
+                 point("ex"), point("en"), float(beyond[P] / total), float(total))
+
+
+def cached_table(mi, bsdf_key: str, ior: float, sun_radius: float, polarisation: bool,
+                 rays: int = RAYS) -> Table:
+    """measure(), kept on disk (DROPBENCH_TABLE_CACHE, default ~/.cache/dropbench/sun-tables)
+    under a key of its arguments, Mitsuba's version and variant and this file's source: a
+    table depends on nothing else, so every GT, shard and test of one material shares it."""
+    import hashlib
+    from pathlib import Path
+    from scenes import atomic
+    src = Path(__file__).read_bytes()
+    fault = os.environ.get(FAULT, "")
+    key = hashlib.sha256(repr((bsdf_key, ior, sun_radius, polarisation, rays, mi.__version__,
+                               mi.variant(), hashlib.sha256(src).hexdigest(), fault)).encode())
+    root = Path(os.environ.get("DROPBENCH_TABLE_CACHE",
+                               Path.home() / ".cache" / "dropbench" / "sun-tables"))
+    f = root / f"{key.hexdigest()[:24]}.npz"
+    try:
+        with np.load(f) as z:
+            return Table(int(z["orders"]), z["intensity"], z["chord"], z["exit"], z["entry"],
+                         float(z["remainder"]), float(z["scattered"]))
+    except (OSError, KeyError, ValueError):
+        pass
+    t = measure(mi, bsdf_key, ior, sun_radius, polarisation, rays, fault=fault)
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+        atomic.write(f, lambda fh: np.savez(fh, **{k: getattr(t, k) for k in (
+            "orders", "intensity", "chord", "exit", "entry", "remainder", "scattered")}))
+    except OSError:
+        pass                     # a read-only home: measured again next time
+    return t
+
+
+def _interp(table_row: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """Linear in theta between bin centres (rows: (..., BINS))."""
+    x = theta / math.pi * BINS - 0.5
+    i0 = np.clip(np.floor(x).astype(np.int64), 0, BINS - 1)
+    i1 = np.clip(i0 + 1, 0, BINS - 1)
+    t = np.clip(x - i0, 0, 1)
+    return table_row[..., i0] * (1 - t) + table_row[..., i1] * t
+
+
+@dataclass
+class Glints:
+    """Every (droplet, order, branch) with light toward the camera, before visibility."""
+    exit: np.ndarray         # (M, 3) world points the light leaves from toward the camera
+    entry: np.ndarray        # (M, 3) where the sunlight enters
+    normal_exit: np.ndarray
+    normal_entry: np.ndarray
+    offset: np.ndarray       # (M,) how far outside the droplet a visibility ray starts
+    radiance: np.ndarray     # (M, 3) added to the pixel the exit point falls in
+    pixel: np.ndarray        # (M, 2) int (x, y)
+    order: np.ndarray        # (M,)
+
+
+def _frame(u, v):
+    """Scattering angle and the frame (e_phi, e_perp) of light travelling along u that leaves
+    toward v (rows)."""
+    cos_t = np.clip(v @ u, -1, 1)
+    e_phi = v - cos_t[:, None] * u
+    norm = np.linalg.norm(e_phi, axis=1, keepdims=True)
+    any_perp = np.cross(u, [1.0, 0, 0] if abs(u[0]) < 0.9 else [0, 1.0, 0])
+    e_phi = np.where(norm > 1e-9, e_phi / np.maximum(norm, 1e-12),
+                     any_perp / np.linalg.norm(any_perp))
+    return np.arccos(cos_t), e_phi, np.cross(u, e_phi)
+
+
+X_SPREAD = (np.arange(SPREAD) + 0.5) / SPREAD * 2 - 1      # the spread bins' centres
+
+
+def _order(table, p, b, theta, kappa, u, e_phi, e_perp):
+    """Order p, branch b of every droplet seen at `theta` from a distance of 1/kappa radii:
+    intensity per unit irradiance and radius^2 (W/sr), internal length (radii), exit and
+    entry normals."""
+    f = sum(_interp(table.intensity[p, b, j], theta - kappa * X_SPREAD[j])
+            for j in range(SPREAD))
+    k = np.minimum((theta / math.pi * BINS).astype(np.int64), BINS - 1)
+
+    def world(points):
+        x = points[p, b, k]
+        n = x[:, :1] * u + x[:, 1:2] * e_phi + x[:, 2:3] * e_perp
+        return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+
+    return f, _interp(table.chord[p, b], theta), world(table.exit), world(table.entry)
+
+
+def glints(scene, table: Table, offset_frac: np.ndarray) -> Glints:
+    """Each droplet's orders toward the camera: where they leave, how bright their pixel gets
+    (box filter: the light's irradiance at the camera over the pixel's solid angle)."""
+    cam, d, sun, m = scene.camera, scene.droplets, scene.sun, scene.material
+    C, R = d.centers.astype(np.float64), d.radii.astype(np.float64)
+    o = np.asarray(cam.position, np.float64)
+    u = np.asarray(sun.direction, np.float64)
+    u /= np.linalg.norm(u)
+    E, chi = np.asarray(sun.irradiance, np.float64), np.asarray(m.absorption, np.float64)
+    fault = os.environ.get(FAULT, "")
+
+    v = o - C
+    dist = np.linalg.norm(v, axis=1)
+    theta, e_phi, e_perp = _frame(u, v / dist[:, None])
+    kappa = R / dist
+    cols = {k: [] for k in ("exit", "entry", "ne", "nn", "off", "rad", "order")}
+    for p in range(table.orders + 1):
+        if fault == "order1" and p == 1:
+            continue
+        for b in (0, 1):
+            f, L, ne, nn = _order(table, p, b, theta, kappa, u, e_phi, e_perp)
+            I = R ** 2 * f
+            on = I > 0
+            if not on.any():
+                continue
+            cols["exit"].append(C[on] + R[on, None] * ne[on])
+            cols["entry"].append(C[on] + R[on, None] * nn[on])
+            cols["ne"].append(ne[on])
+            cols["nn"].append(nn[on])
+            cols["off"].append(R[on] * offset_frac[on])
+            cols["rad"].append(E * I[on, None] * np.exp(-chi * (R[on] * L[on])[:, None]))
+            cols["order"].append(np.full(int(on.sum()), p))
+    if not cols["exit"]:
+        z = np.zeros((0, 3))
+        return Glints(z, z, z, z, np.zeros(0), z, np.zeros((0, 2), np.int64), np.zeros(0, int))
+    g = {k: np.concatenate(v) for k, v in cols.items()}
+    X = g["exit"]
+    pix, view = cam.project(X), cam.to_view(X)
+    dist2 = np.sum((X - o) ** 2, 1)
+    w, h = cam.resolution
+    s = 2 * math.tan(math.radians(cam.fov_y_deg) / 2) / h          # pixel size at z = 1
+    cos_psi = np.clip(-view[:, 2] / np.sqrt(dist2), 1e-6, 1)
+    rad = g["rad"] / (dist2 * s * s * cos_psi ** 3)[:, None]
+    keep = (pix[:, 2] > cam.near) & (pix[:, 2] < cam.far) & (pix[:, 0] >= 0) & \
+        (pix[:, 0] < w) & (pix[:, 1] >= 0) & (pix[:, 1] < h)
+    return Glints(X[keep], g["entry"][keep], g["ne"][keep], g["nn"][keep], g["off"][keep],
+                  rad[keep], np.floor(pix[keep, :2]).astype(np.int64), g["order"][keep])
+
+
+def visible(mi, g: Glints, camera_pos, to_sun, camera_scene, sun_scene) -> np.ndarray:
+    """Whether each glint's exit point sees the camera (in the rendered scene) and its entry
+    point sees the sun (in `sun_scene`: the rendered one, the occluder-free one of the envonly
+    ablation, or None: nothing blocks the sun, the isolated ablation)."""
+    if os.environ.get(FAULT, "") == "visibility" or len(g.exit) == 0:
+        return np.ones(len(g.exit), bool)
+    o = g.exit + g.normal_exit * g.offset[:, None]
+    to_cam = np.asarray(camera_pos, np.float64) - o
+    dist = np.linalg.norm(to_cam, axis=1)
+    ray = mi.Ray3f(mi.Point3f(*o.T.astype(np.float32)),
+                   mi.Vector3f(*(to_cam / dist[:, None]).T.astype(np.float32)))
+    ray.maxt = mi.Float((dist * (1 - 1e-5)).astype(np.float32))
+    seen = ~np.array(camera_scene.ray_test(ray))
+    if sun_scene is not None:
+        s = g.entry + g.normal_entry * g.offset[:, None]
+        sd = np.broadcast_to(np.asarray(to_sun, np.float32), s.shape)
+        lit = ~np.array(sun_scene.ray_test(mi.Ray3f(mi.Point3f(*s.T.astype(np.float32)),
+                                                    mi.Vector3f(*sd.T))))
+        seen &= lit
+    return seen
+
+
+def splat(g: Glints, keep: np.ndarray, resolution) -> np.ndarray:
+    """The glints' radiance in their pixels: (H, W, 3) float32."""
+    w, h = resolution
+    img = np.zeros((h, w, 3), np.float64)
+    px = g.pixel[keep]
+    np.add.at(img, (px[:, 1], px[:, 0]), g.radiance[keep])
+    return img.astype(np.float32)

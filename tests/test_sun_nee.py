@@ -1,0 +1,230 @@
+"""The reference's sun through the first droplet (sun = nee, backends/mitsuba/sun_nee.py),
+checked against physics (float64 geometric optics, tests/sphere_optics.py) and against brute
+force (the same scene with sun = pathtraced), with planted faults that must fail."""
+import json
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from scenes.model import Box, Camera, Checker, Droplets, Environment, Material, Scene, Sun
+from tests import sphere_optics as so
+
+pytestmark = pytest.mark.mitsuba
+
+N = 1.333
+
+
+def _mi():
+    from backends.mitsuba import variants
+    mi = variants.load()
+    mi.set_variant(variants.select_variant("auto"))
+    return mi
+
+
+def _table(alpha, polarised, rays=1 << 18):
+    from backends.mitsuba import sun_nee, translate
+    bsdf = translate.droplet_bsdf(Material(roughness=alpha))
+    return sun_nee.measure(_mi(), json.dumps(bsdf, sort_keys=True), N, math.radians(0.25),
+                           polarised, rays)
+
+
+def _window_ratios(table, polarised, windows):
+    from backends.mitsuba import sun_nee
+    edges = np.linspace(0, math.pi, sun_nee.BINS + 1)
+    solid = 2 * math.pi * (np.cos(edges[:-1]) - np.cos(edges[1:]))
+    out = {}
+    for p, wins in windows.items():
+        go = so.geometric_optics(edges, p, N, polarised) * solid
+        tab = table.intensity[p].sum((0, 1)) * solid
+        for a, b in wins:
+            m = (edges[:-1] >= math.radians(a) - 1e-9) & (edges[1:] <= math.radians(b) + 1e-9)
+            out[(p, a, b)] = tab[m].sum() / go[m].sum()
+    return out
+
+
+# windows of each order away from its edges and caustics (a smooth sphere: alpha = 0.001)
+WINDOWS = {0: [(20, 40), (60, 80), (100, 120), (140, 160)], 1: [(10, 30), (40, 60)],
+           2: [(140, 150), (150, 160)], 3: [(90, 105), (120, 128)]}
+
+
+@pytest.mark.parametrize("polarised", [False, True])
+def test_the_orders_table_is_geometric_optics_for_a_smooth_sphere(polarised):
+    t = _table(0.001, polarised)
+    assert t.orders >= 3 and abs(t.scattered / math.pi - 1) < 0.005
+    bad = {k: round(v, 3) for k, v in _window_ratios(t, polarised, WINDOWS).items()
+           if abs(v - 1) > 0.03}
+    assert bad == {}
+
+
+def test_polarisation_moves_the_secondary_bow_as_fresnel_says():
+    """p = 3 carries R per polarisation twice over: per-interface averaging (RGB) gets it
+    ~5 % low by the secondary bow (float64 geometric optics), and the table carries that."""
+    from backends.mitsuba import sun_nee
+    pol, rgb = _table(0.001, True), _table(0.001, False)
+    edges = np.linspace(0, math.pi, sun_nee.BINS + 1)
+    m = (edges[:-1] >= math.radians(120)) & (edges[1:] <= math.radians(128) + 1e-9)
+    go_ratio = (so.geometric_optics(edges, 3, N, True)[m].sum()
+                / so.geometric_optics(edges, 3, N, False)[m].sum())
+    table_ratio = pol.intensity[3].sum((0, 1))[m].sum() / rgb.intensity[3].sum((0, 1))[m].sum()
+    assert go_ratio > 1.03                                     # it matters ...
+    assert table_ratio == pytest.approx(go_ratio, rel=0.01)    # ... and the table carries it
+
+
+# --- against brute force: the same scenes path traced --------------------------------------------
+
+RES = 40
+FOV = 2.0
+DIST = 2.0
+SUN_DEG = 2.0      # a wide sun: its glints cover pixels, so the brute force converges in seconds
+
+
+def _scene(theta_deg, shadowed=False):
+    """Two resolved droplets (radius 6 and 10 px) under a 2-degree sun at scattering angle theta
+    toward the camera, black sky; `shadowed`: a black box between the sun and the small one
+    (so no glint of the large one is seen through or in a shadowed droplet: those paths are
+    the path tracer's, heavy-tailed in both estimates)."""
+    px = 0.5 * RES / math.tan(math.radians(FOV) / 2)
+    r = np.array([6.0, 10.0]) * DIST / px
+    c = np.array([[0.0, -12.0, 0.0], [0.0, 10.0, 0.0]]) * DIST / px   # apart across the sun
+    th = math.radians(theta_deg)
+    u = np.array([math.sin(th), 0.0, math.cos(th)])        # the light travels along u
+    occ = ()
+    if shadowed:
+        black = Checker(a=(0.0, 0.0, 0.0), b=(0.0, 0.0, 0.0))
+        centre = c[0] - u * 0.08
+        occ = (Box(center=tuple(centre), size=(0.028, 0.028, 0.028), texture=black),)
+    cam = Camera(position=(0.0, 0.0, DIST), target=(0.0, 0.0, 0.0), fov_y_deg=FOV,
+                 resolution=(RES, RES), near=0.01)
+    return Scene("sun-bf", cam, Droplets(c, r), occluders=occ,
+                 sun=Sun(direction=tuple(u), irradiance=(1.0, 1.0, 1.0),
+                         angular_radius_deg=SUN_DEG),
+                 environment=Environment(type="none"),
+                 material=Material(roughness=0.1, absorption=(2.0, 1.0, 0.5)))
+
+
+def _droplet_light(img, scene):
+    """Each droplet's light: its image within 1.25 radii of its projected centre."""
+    pix = scene.camera.project(scene.droplets.centers)
+    rpx = scene.droplets.radii * scene.camera.px_scale / pix[:, 2]
+    y, x = np.mgrid[:RES, :RES] + 0.5
+    lum = img.sum(-1)
+    return np.array([lum[(x - px) ** 2 + (y - py) ** 2 <= (1.25 * r) ** 2].sum()
+                     for (px, py, _), r in zip(pix, rpx)])
+
+
+def _render(scene, **st):
+    from backends.mitsuba.backend import MitsubaBackend
+    b = MitsubaBackend()
+    b.prepare(scene, b.settings({"coverage_spp": 0, "geometry": "exact", **st}))
+    try:
+        return b.render().image
+    finally:
+        b.close()
+
+
+def _nee_in_subprocess(theta, shadowed, fault):
+    """sun = nee with a planted fault (DROPBENCH_SUN_FAULT) in a process of its own."""
+    code = ("import json, sys; sys.path.insert(0, '.');"
+            "from tests.test_sun_nee import _scene, _render, _droplet_light;"
+            f"s = _scene({theta}, {shadowed});"
+            "print(json.dumps(_droplet_light(_render(s, sun='nee', spp=64, "
+            "sun_polarisation='rgb'), s).tolist()))")
+    env = {**os.environ, "DROPBENCH_SUN_FAULT": fault}
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                       cwd=os.path.dirname(os.path.dirname(__file__)))
+    assert p.returncode == 0, p.stderr[-2000:]
+    return np.array(json.loads(p.stdout.strip().splitlines()[-1]))
+
+
+def _agrees(nee, runs):
+    """Within 3 % of the brute force's mean, or inside its 95 % interval (seeds), or both
+    below 1 % of the frame's brightest droplet (a shadowed one)."""
+    runs = np.asarray(runs)
+    mean = runs.mean(0)
+    half = 1.96 * runs.std(0, ddof=1) / math.sqrt(len(runs))
+    tol = np.maximum(np.maximum(0.03 * mean, half), 0.01 * mean.max())
+    return np.abs(nee - mean) <= tol, mean
+
+
+# scattering angles: p = 1 dominates at 40, p = 0 at 100, the primary bow at 142; the
+# shadowed droplet tests visibility toward the sun
+CASES = [(40.0, False), (100.0, True), (142.0, False)]
+
+
+@pytest.fixture(scope="module")
+def brute_force():
+    out = {}
+    for theta, shadowed in CASES:
+        s = _scene(theta, shadowed)
+        out[theta] = [_droplet_light(_render(s, sun="pathtraced", spp=4096, seed=k), s)
+                      for k in range(6)]
+    return out
+
+
+@pytest.mark.parametrize("theta,shadowed", CASES)
+def test_nee_agrees_with_brute_force_per_droplet(theta, shadowed, brute_force):
+    s = _scene(theta, shadowed)
+    nee = _droplet_light(_render(s, sun="nee", spp=64, sun_polarisation="rgb"), s)
+    ok, mean = _agrees(nee, brute_force[theta])
+    assert ok.all(), (nee, mean)
+    if shadowed:
+        assert mean[0] < 0.01 * mean[1]           # the box does shadow it
+
+
+@pytest.mark.parametrize("fault,theta,shadowed", [("fresnel", 100.0, True),
+                                                  ("order1", 40.0, False),
+                                                  ("visibility", 100.0, True)])
+def test_a_planted_fault_fails_the_brute_force_check(fault, theta, shadowed, brute_force):
+    ok, _ = _agrees(_nee_in_subprocess(theta, shadowed, fault), brute_force[theta])
+    assert not ok.all()
+
+
+def test_without_the_sun_nee_is_todays_gt():
+    """Sun irradiance 0: the estimator has nothing to do, the image is the path tracer's."""
+    import dataclasses
+    s = _scene(60.0)
+    s = dataclasses.replace(s, sun=dataclasses.replace(s.sun, irradiance=(0.0, 0.0, 0.0)),
+                            environment=Environment(type="sky"))
+    a = _render(s, sun="nee", spp=16, seed=3)
+    b = _render(s, sun="pathtraced", spp=16, seed=3)
+    assert a.max() > 0 and np.array_equal(a, b)
+
+
+@pytest.mark.parametrize("case", ["close-corner", "subpixel-far", "crossing", "grazing-sun",
+                                  "ior-low", "ior-high", "near-plane"])
+def test_every_hard_case_renders_with_the_estimator(case):
+    from backends.mitsuba.backend import MitsubaBackend
+    from scenes import io
+    scene = io.scene_from_arg(f"hard-cases:{case}", None, None, (48, 27))
+    b = MitsubaBackend()
+    b.prepare(scene, b.settings({"spp": 4, "coverage_spp": 0, "sun_rays": 1 << 16}))
+    try:
+        img = b.render().image
+    finally:
+        b.close()
+    assert np.isfinite(img).all() and img.min() >= 0
+    if max(scene.sun.irradiance) > 0 and scene.count:
+        assert b.counts["sun_orders"] >= 3 and b.counts["sun_glints"] >= 0
+
+
+@pytest.mark.parametrize("sun,words", [("nee", "found per order (sun = nee)"),
+                                       ("pathtraced", "met by chance (sun = pathtraced)")])
+def test_the_run_names_its_estimator_in_results_and_report(sun, words, tmp_path):
+    """The default, and `--gt-set sun=pathtraced` through the CLI: results.csv's gt.sun and
+    the report's ground-truth paragraph say which estimator made the reference."""
+    import csv
+    args = ["--quiet", "run", "cloud", "--particles", "50", "--resolution", "32x18",
+            "--backend", "gl-impostor", "--gt-spp", "4", "--no-ablation",
+            "--results", str(tmp_path), "--name", "r"]
+    if sun == "pathtraced":
+        args += ["--gt-set", "sun=pathtraced"]
+    p = subprocess.run([sys.executable, "-m", "harness.cli", *args], capture_output=True,
+                       text=True, cwd=os.path.dirname(os.path.dirname(__file__)))
+    assert p.returncode == 0, p.stderr[-2000:]
+    rows = list(csv.DictReader(open(tmp_path / "r" / "results.csv")))
+    assert {r["gt.sun"] for r in rows} == {sun}
+    assert words in (tmp_path / "r" / "report.html").read_text()
