@@ -282,8 +282,8 @@ def cmd_run(a):
     for n, why in unavailable.items():
         point["entries"][n] = {"status": "unavailable", "reason": why, "backend": n}
     summary = {**_machine_summary(scene), "point": point}
-    output.write_json(run_dir / "summary.json", summary)
-    results_csv.write(run_dir / "results.csv", [point])
+    summary = output.write_record(run_dir / "summary.json", summary)
+    results_csv.write(run_dir / "results.csv", [summary["point"]])
     path = report.write_run(run_dir, summary)
     lines = _entry_lines(point)
     st = point.get("gt_status")
@@ -398,9 +398,9 @@ def cmd_sweep(a):
                                  lambda pid: (bar.set_postfix_str(pid), bar.update()),
                                  resources, ablation=not a.no_ablation)
     summary = {**_machine_summary(base_scene), "grid": grid, "points": points}
-    output.write_json(sweep_dir / "sweep.json", summary)
-    results_csv.write(sweep_dir / "results.csv", points)
-    path = report.write_sweep(sweep_dir, summary)
+    summary = output.write_record(sweep_dir / "sweep.json", summary)
+    results_csv.write(sweep_dir / "results.csv", summary["points"])
+    path = report.write_sweep(sweep_dir, summary, images=a.images)
     failed = sum(e["status"] != "ok" for p in points for e in p["entries"].values())
     _emit(a, {"sweep": str(sweep_dir), "report": str(path), "points": len(points),
               "failed_entries": failed},
@@ -642,7 +642,7 @@ def cmd_settings(a):
 
 def cmd_report(a):
     from harness.report import page as report
-    path = report.rebuild(Path(a.run))
+    path = report.rebuild(Path(a.run), a.images, a.single_file)
     _emit(a, {"report": str(path)}, f"report: {path}")
     return 0
 
@@ -676,6 +676,14 @@ def _converge_args(x, prefix, target=CONVERGE["target"]):
                    help="stop adding shards at this many samples per pixel")
     x.add_argument(f"--{prefix}time-budget", type=SECONDS, default=CONVERGE["time_budget_s"],
                    help="seconds")
+
+
+def _images_arg(x, default):
+    from harness.report.page import IMAGE_MODES
+    x.add_argument("--images", choices=IMAGE_MODES, default=default,
+                   help="which points' images the report shows (every point, the last one, "
+                   "none; default: " + (default or "all of a run, the last point of a sweep")
+                   + "); the rest are linked to their folders")
 
 
 def _gt_set_arg(x):
@@ -732,6 +740,7 @@ def _add_runs(sub):
     _run_args(sw)
     sw.add_argument("--grid", action="append", metavar="KEY=V1,V2,...",
                     help="particles, seed, resolution or a backend setting")
+    _images_arg(sw, "last")
     sw.set_defaults(fn=cmd_sweep)
 
 
@@ -819,6 +828,9 @@ def _add_results(sub):
     sp.set_defaults(fn=cmd_score)
     rp = sub.add_parser("report", help="(re)build the HTML report of a run or sweep folder")
     rp.add_argument("run", help="a run or sweep folder")
+    _images_arg(rp, None)
+    rp.add_argument("--single-file", action="store_true", help="embed the images in "
+                    "report.html (one file to mail) instead of PNG files in report-images/")
     rp.set_defaults(fn=cmd_report)
     st = sub.add_parser("settings", help="each backend's --set options: default, range, meaning")
     st.add_argument("backend", nargs="?", help="one backend (default: every installed one)")

@@ -91,8 +91,12 @@ def latlong_dirs(width: int, height: int, rows: range | None = None) -> np.ndarr
 
 
 def bake_latlong(env: Environment, width: int = LATLONG_SIZE[0], height: int = LATLONG_SIZE[1]) -> np.ndarray:
-    """(height, width, 3) float32, row 0 = zenith."""
-    return radiance(env, latlong_dirs(width, height)).astype(np.float32)
+    """(height, width, 3) float32, row 0 = zenith. The sky depends on elevation only (radiance
+    reads y alone), so one column is computed and repeated: a 4096-wide bake for a 0.5° sun
+    took 1.1 s of every GT render texel by texel (tests/test_environment.py holds the two
+    equal)."""
+    column = radiance(env, latlong_dirs(1, height)).astype(np.float32)
+    return np.ascontiguousarray(np.broadcast_to(column, (height, width, 3)))
 
 
 def sample_latlong(img: np.ndarray, dirs: np.ndarray) -> np.ndarray:

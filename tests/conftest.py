@@ -1,4 +1,3 @@
-import functools
 import subprocess
 import sys
 
@@ -8,22 +7,26 @@ import pytest
 NEEDS = {"gl": "gl-tess", "mitsuba": "mitsuba", "vtk": "vtk-sphere"}
 
 
-@functools.lru_cache(maxsize=None)
-def _probes() -> dict:
-    from harness.jobs.probe import probe_backends
-    return probe_backends(sorted(set(NEEDS.values())))
+# The files that take longest, first: with `./dropbench test` (a file per worker at a time)
+# the workers then finish together instead of one waiting for the last long file.
+LONG_FIRST = ("test_bench_workflow.py", "test_accuracy.py", "test_converge.py",
+              "test_results_integrity.py", "test_report_browser.py", "test_driver.py",
+              "test_scene_fidelity.py", "test_sun_nee.py")
 
 
+@pytest.hookimpl(trylast=True)          # after -k/-m deselection: probe only what will run
 def pytest_collection_modifyitems(config, items):
     """The gl / mitsuba / vtk markers gate: where the probe fails, those tests skip with its reason
     (and a test that needs GL without the marker fails loudly instead of skipping)."""
-    if not any(m in item.keywords for item in items for m in NEEDS):
-        return
-    probes = _probes()
+    from harness.jobs.probe import probe_backends
+    rank = {name: i for i, name in enumerate(LONG_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))     # stable
+    needed = {m for item in items for m in NEEDS if m in item.keywords}
+    probes = probe_backends([NEEDS[m] for m in sorted(needed)])          # concurrently
     for item in items:
-        for mark, backend in NEEDS.items():
-            ok, why = probes[backend]
-            if mark in item.keywords and not ok:
+        for mark in needed & set(item.keywords):
+            ok, why = probes[NEEDS[mark]]
+            if not ok:
                 item.add_marker(pytest.mark.skip(reason=f"no {mark}: {why}"))
 
 

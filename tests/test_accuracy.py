@@ -66,7 +66,7 @@ def test_null_fails_a_second_reference_passes_a_shift_is_seen(particles, tmp_pat
     assert null_scores["per_droplet"]["median"] == pytest.approx(1.0)
     gl_null = _score(run, _render_gl_null(run, tmp_path), tmp_path, "gl-null")
     assert gl_null["score"] <= 0.05, gl_null                # drawing nothing scores ~0
-    seed = _render_seed(run, tmp_path, 7)
+    seed = np.load(run / "gt-seed1" / "image.npy")         # the run's own second seed
     second = _score(run, seed, tmp_path, "second")
     assert second["score"] > gl_null["score"] + 0.3
     assert second["per_droplet"]["median"] < 0.6 * gl_null["per_droplet"]["median"]
@@ -161,6 +161,7 @@ def test_ablation_gts_equal_the_full_one_where_nothing_is_removed(tmp_path):
 
 def test_the_error_split_sums_to_the_total_and_is_in_the_report(tmp_path):
     p = run_cli("run", "tire-spray", "--particles", "500", "--resolution", "96x54",
+                "--backend", "gl-tess", "--backend", "gl-impostor",      # the split's two
                 "--set", "frames=1", "--gt-spp", "8", "--results", tmp_path, "--name", "s")
     assert p.returncode == 0, p.stderr
     point = json.loads((tmp_path / "s" / "point.json").read_text())

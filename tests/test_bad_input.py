@@ -6,7 +6,7 @@ import json
 import numpy as np
 import pytest
 import tomli_w
-from hypothesis import HealthCheck, event, given, settings, strategies as st
+from hypothesis import HealthCheck, event, example, given, settings, strategies as st
 
 from scenes import InputError, io
 from tests.conftest import run_cli
@@ -231,6 +231,7 @@ _PATHS = ["camera.position", "camera.target", "camera.up", "camera.fov_y_deg",
 @settings(max_examples=300, deadline=None, suppress_health_check=list(HealthCheck))
 @given(edits=st.lists(st.tuples(st.sampled_from(_PATHS), _value), min_size=1, max_size=4),
        generator=st.booleans())
+@example(edits=[("camera", {"\n": None})], generator=False)    # a key with a line break
 def test_property_malformed_scene_dicts_raise_input_error_only(edits, generator, tmp_path):
     _npz(tmp_path)
     doc = json.loads(json.dumps(GOOD))

@@ -86,30 +86,46 @@ def test_bootstrap_interval_and_verdicts():
     assert verdict(0.5, 0.7, 0.2) == "faster"
 
 
+AGAINST = ["bench", "--against", "HEAD", "-k", "test_gl and impostor and cloud and 1e3 and none",
+           "--pairs", "5", "--rounds", "2", "--warmup", "0", "--threshold", "4"]
+#            (the false-positive rate is the slow test's job)
+
+
+def _remove_worktrees(results):
+    import subprocess
+    for wt in (results / "worktrees").glob("*"):
+        subprocess.run(["git", "worktree", "remove", "--force", str(wt)], cwd=bench.REPO,
+                       capture_output=True)
+
+
 def test_against_a_revision_from_the_cli_prints_one_json_document(tmp_path):
     """`bench --against HEAD` (this checkout against its own commit): a table of ratios with
-    intervals, nothing but the JSON on stdout with --json, the worktree reused."""
-    import subprocess
+    intervals, nothing but the JSON on stdout with --json; a revision that does not exist is
+    one line, exit 2."""
     from tests.conftest import run_cli
-    args = ["bench", "--against", "HEAD", "-k", "test_gl and impostor and cloud and 1e3 and none",
-            "--pairs", "5", "--rounds", "2", "--warmup", "0", "--threshold", "4",
-            "--results", tmp_path]      # (the false-positive rate is the slow test's job)
-    p = run_cli("--json", *args)
     try:
+        p = run_cli("--json", *AGAINST, "--results", tmp_path)
         assert p.returncode == 0, p.stderr
         doc = json.loads(p.stdout)                       # the whole stdout is one document
         (row,) = doc["rows"]
         assert row["pairs"] == 5 and row["lo"] <= row["ratio"] <= row["hi"]
         assert row["verdict"] == "same" and row["image"] == "same", row
-        p = run_cli(*args)
-        assert p.returncode == 0 and "interval" in p.stdout and "A/B" in p.stdout
-        assert len(list((tmp_path / "worktrees").iterdir())) == 1
         p = run_cli("bench", "--against", "no-such-ref", "--results", tmp_path)
         assert p.returncode == 2 and p.stderr.startswith("error: --against:")
     finally:
-        for wt in (tmp_path / "worktrees").glob("*"):
-            subprocess.run(["git", "worktree", "remove", "--force", str(wt)],
-                           cwd=bench.REPO, capture_output=True)
+        _remove_worktrees(tmp_path)
+
+
+@pytest.mark.slow          # a second interleaved A/B run (10 processes, ~70 s here)
+def test_against_a_revision_prints_a_table_and_reuses_its_worktree(tmp_path):
+    from tests.conftest import run_cli
+    try:
+        for _ in range(2):
+            p = run_cli(*AGAINST, "--results", tmp_path)
+            assert p.returncode == 0 and "interval" in p.stdout and "A/B" in p.stdout, p.stderr
+        assert len(list((tmp_path / "worktrees").iterdir())) == 1
+    finally:
+        _remove_worktrees(tmp_path)
 
 
 ERROR_RATE_SELECT = "test_gl and 1e3"          # 8 GL benchmarks, about 20 ms a frame each
@@ -137,10 +153,7 @@ def test_measured_error_rates_of_the_interleaved_gate(tmp_path):
                 ratios += [round(r["ratio"], 3) for r in s["rows"]]
             counts[name] = {"flagged": flagged, "comparisons": total, "ratios": ratios}
     finally:
-        import subprocess
-        for wt in (tmp_path / "worktrees").glob("*"):
-            subprocess.run(["git", "worktree", "remove", "--force", str(wt)],
-                           cwd=bench.REPO, capture_output=True)
+        _remove_worktrees(tmp_path)
     if os.environ.get("DROPBENCH_ERROR_RATES"):
         with open(os.environ["DROPBENCH_ERROR_RATES"], "w") as f:
             json.dump({"device": bench.device_fingerprint(), **counts}, f, indent=1)

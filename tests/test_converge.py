@@ -126,7 +126,7 @@ def test_reseed_refuses_a_setting_that_changes_the_scene():
 @pytest.mark.gl
 def test_run_with_a_converging_gt_says_whether_it_converged(tmp_path):
     common = ("run", "hard-cases:grazing-sun", "--particles", "6", "--resolution", "48x27",
-              "--backend", "gl-tess", "--gt-spp", "4", "--results", tmp_path)
+              "--backend", "gl-tess", "--gt-spp", "4", "--no-ablation", "--results", tmp_path)
     p = run_cli(*common, "--name", "ok", "--gt-target", "0.9", "--gt-max-spp", "1024")
     assert p.returncode == 0, p.stderr
     pt = json.loads((tmp_path / "ok" / "summary.json").read_text())["point"]

@@ -209,7 +209,7 @@ def test_sweep_points_on_a_local_cluster_match_a_serial_sweep(tmp_path):
 
 def test_settings_lists_every_option_and_the_readme_agrees():
     """`dropbench settings` prints each backend's options from their declarations, and the
-    README's table of shared GL settings gives the same defaults."""
+    table of shared GL settings in docs/settings.md gives the same defaults."""
     import re
     from backends.gl_tess import GLTessBackend
     p = run_cli("--json", "settings")
@@ -218,12 +218,12 @@ def test_settings_lists_every_option_and_the_readme_agrees():
     assert got["mitsuba"]["role"] == "reference" and got["gl-tess"]["role"] == "candidate"
     opts = GLTessBackend.all_options()
     assert set(got["gl-tess"]["options"]) == set(opts)
-    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
-    table = readme.split("**Backend settings**", 1)[1].split("\n\n", 2)[1]   # the first table
+    doc = (Path(__file__).resolve().parent.parent / "docs" / "settings.md").read_text()
+    table = doc.split("**Backend settings**", 1)[1].split("\n\n", 2)[1]   # the first table
     rows = re.findall(r"^\| `(\w+)` \| `?([^`|]+?)`? \|", table, re.M)
     assert len(rows) >= 10
     for name, default in rows:
-        assert name in opts, f"README lists {name}, which no GL option declares"
+        assert name in opts, f"docs/settings.md lists {name}, which no GL option declares"
         want = opts[name].default
         assert (float(default) == want) if isinstance(want, (int, float)) else default == want, \
             (name, default, want)

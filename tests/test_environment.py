@@ -1,5 +1,6 @@
 """One radiance function, two bakes: the GL cubemap and the lat-long image agree."""
 import numpy as np
+import pytest
 
 from scenes import Environment
 from scenes import environment as env
@@ -39,3 +40,13 @@ def test_face_and_latlong_conventions():
 
 def test_none_environment_is_black():
     assert not env.bake_cubemap(Environment(type="none"), 8).any()
+
+
+@pytest.mark.parametrize("size", [(64, 32), (2048, 1024)])
+def test_the_latlong_bake_is_the_radiance_of_every_texel(size):
+    """The bake computes one column and repeats it (the sky depends on elevation only): it
+    must equal the radiance evaluated texel by texel, bit for bit."""
+    for e in (Environment(), Environment(zenith=(0.1, 0.3, 0.9), horizon=(2.0, 1.5, 1.0),
+                                         ground=(0.05, 0.04, 0.03), intensity=3.0)):
+        full = env.radiance(e, env.latlong_dirs(*size)).astype(np.float32)
+        np.testing.assert_array_equal(env.bake_latlong(e, *size), full)

@@ -39,8 +39,8 @@ def test_paper_orientation_error_measured(record_property):
     scene = generate("hard-cases", 1, 0, params={"case": "close-corner"})
     eye_out, eye_miss, _ = silhouette_error(scene, lod_px=0.5, orientation="eye")
     pap_out, pap_miss, _ = silhouette_error(scene, lod_px=0.5, orientation="paper")
-    record_property("silhouette_px_eye", max(eye_out, eye_miss))
-    record_property("silhouette_px_paper", max(pap_out, pap_miss))
+    record_property("silhouette_px_eye", float(max(eye_out, eye_miss)))
+    record_property("silhouette_px_paper", float(max(pap_out, pap_miss)))
     assert max(pap_out, pap_miss) > max(eye_out, eye_miss) + 1.0
 
 

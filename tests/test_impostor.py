@@ -65,7 +65,7 @@ def test_tess_converges_to_the_impostor_as_lod_refines(record_property):
     for lod in (0.01, 0.05, 0.25, 1.0, 2.0):
         t = render(scene, lod_px=lod, supersample=2)
         scores.append(ssim(t.image, imp.image, mask)[1])
-    record_property("ssim_vs_lod", scores)
+    record_property("ssim_vs_lod", [float(s) for s in scores])
     assert scores[0] >= 0.995, scores
     assert all(a > b for a, b in zip(scores, scores[1:])), scores
 

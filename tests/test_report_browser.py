@@ -1,7 +1,8 @@
 """The HTML reports in a real browser (Debian's Chromium, driven by Selenium through
 chromedriver; `./dropbench test` installs both): no console errors, every image decodes, a
 click zooms every image of a row to the same whole-pixel scale, a drag pans them together, and
-A/B swaps a backend's image for the ground truth. Screenshots go under each run folder."""
+A/B swaps a backend's image for the ground truth; both forms (PNG files beside the page, moved
+to another folder; `report --single-file`). Screenshots go under each run folder."""
 from __future__ import annotations
 
 import io
@@ -40,7 +41,7 @@ def browser(tmp_path_factory):
     d.quit()
 
 
-def _open(d, report):
+def _open(d, report, images=5):
     d.get(report.as_uri())
     errors = [m for m in d.get_log("browser") if m["level"] == "SEVERE"]
     assert not errors, errors
@@ -48,7 +49,7 @@ def _open(d, report):
         "return [...document.images].filter(i => !(i.complete && i.naturalWidth > 0))"
         ".map(i => i.alt)")
     assert not broken, broken
-    assert d.execute_script("return document.images.length") >= 5
+    assert d.execute_script("return document.images.length") >= images
 
 
 def _row_state(d, row):
@@ -109,8 +110,19 @@ def _exercise(d, report, shots):
 def test_the_demo_report_works_in_a_browser(tmp_path, browser):
     p = run_cli("demo", *TINY, "--results", tmp_path, "--name", "demo")
     assert p.returncode == 0, p.stderr
-    _exercise(browser, tmp_path / "demo" / "report.html", tmp_path / "demo" / "screenshots")
-    _keep(tmp_path / "demo" / "screenshots", "demo")
+    html = (tmp_path / "demo" / "report.html").read_text()
+    assert "data:image" not in html and 'src="report-images/' in html
+    moved = tmp_path / "elsewhere" / "demo"                # the folder moves as a whole
+    shutil.move(tmp_path / "demo", moved)
+    _exercise(browser, moved / "report.html", moved / "screenshots")
+    _keep(moved / "screenshots", "demo")
+    p = run_cli("report", moved, "--single-file")          # one file to mail
+    assert p.returncode == 0, p.stderr
+    assert not (moved / "report-images").exists()          # the files it no longer uses
+    alone = tmp_path / "mailed.html"
+    shutil.copy(moved / "report.html", alone)
+    assert 'src="report-images/' not in alone.read_text()
+    _exercise(browser, alone, tmp_path / "mailed-screenshots")
 
 
 @pytest.mark.gl
@@ -119,7 +131,8 @@ def test_a_sweep_report_works_in_a_browser(tmp_path, browser):
     from selenium.webdriver.common.by import By
     p = run_cli("sweep", "tire-spray", *TINY, "--no-ablation", "--backend", "gl-tess",
                 "--backend", "gl-impostor", "--grid", "particles=150,300",
-                "--grid", "culling=none,cascade", "--results", tmp_path, "--name", "s")
+                "--grid", "culling=none,cascade", "--images", "all", "--results", tmp_path,
+                "--name", "s")
     assert p.returncode == 0, p.stderr
     report = tmp_path / "s" / "report.html"
     for alt in ("speed vs error", "frame time vs droplets", "culling speed-up"):
@@ -132,6 +145,17 @@ def test_a_sweep_report_works_in_a_browser(tmp_path, browser):
     assert closed.get_attribute("open") is not None
     assert closed.find_element(By.CSS_SELECTOR, ".viewer img").size["width"] > 0
     _keep(tmp_path / "s" / "screenshots", "sweep")
+    every = set(os.listdir(tmp_path / "s" / "report-images"))
+    p = run_cli("report", tmp_path / "s")                  # a sweep's default: the last point
+    assert p.returncode == 0, p.stderr
+    last = set(os.listdir(tmp_path / "s" / "report-images"))
+    assert last < every                                    # the others' files are gone
+    _open(browser, report)
+    points = browser.find_elements(By.CSS_SELECTOR, "details.point")
+    assert [bool(x.find_elements(By.CSS_SELECTOR, ".viewer")) for x in points] == \
+        [False] * (len(points) - 1) + [True]
+    link = points[0].find_element(By.CSS_SELECTOR, "a")    # where the left-out frames are
+    assert (tmp_path / "s" / link.get_dom_attribute("href") / "gl-tess" / "image.png").is_file()
 
 
 def _keep(shots, name):

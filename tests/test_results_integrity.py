@@ -4,6 +4,7 @@ no worker outlives its run, result files are readable, run folders can be moved,
 installed (non-editable) dropbench renders."""
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -119,14 +120,26 @@ def _mitsuba_render(out, spp=2):
     return json.loads((out / "run.json").read_text()), p.stderr
 
 
+@pytest.fixture(scope="module")
+def stored_gt(tmp_path_factory):
+    """One GT render and its cache entry (a miss, then an intact hit), which each damage case
+    below starts from a copy of."""
+    base = tmp_path_factory.mktemp("stored-gt")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("DROPBENCH_GT_CACHE", str(base / "gt-cache"))
+        r, _ = _mitsuba_render(base / "a")
+        assert r["cache_hit"] is False
+        r2, _ = _mitsuba_render(base / "b")
+        assert r2["cache_hit"] is True                           # intact: served
+    return base, r["cache_key"]
+
+
 @pytest.mark.parametrize("damage", ["truncate", "zero", "run.json", "manifest", "delete"])
 @pytest.mark.mitsuba
-def test_a_damaged_gt_cache_entry_is_rendered_again(damage, tmp_path):
-    r, _ = _mitsuba_render(tmp_path / "a")
-    assert r["cache_hit"] is False
-    entry = gt_cache.root() / r["cache_key"]
-    r2, _ = _mitsuba_render(tmp_path / "b")
-    assert r2["cache_hit"] is True                               # intact: served
+def test_a_damaged_gt_cache_entry_is_rendered_again(damage, stored_gt, tmp_path):
+    base, key = stored_gt
+    shutil.copytree(base / "gt-cache", gt_cache.root())          # this test's own cache
+    entry = gt_cache.root() / key
     img = entry / "image.npy"
     if damage == "truncate":
         img.write_bytes(img.read_bytes()[:200])
@@ -142,7 +155,7 @@ def test_a_damaged_gt_cache_entry_is_rendered_again(damage, tmp_path):
     r3, err = _mitsuba_render(tmp_path / "c")
     assert r3["cache_hit"] is False and "damaged" in err and err.count("\n") == 1, err
     assert np.array_equal(np.load(tmp_path / "c" / "image.npy"),
-                          np.load(tmp_path / "a" / "image.npy"))     # re-rendered, same seed
+                          np.load(base / "a" / "image.npy"))         # re-rendered, same seed
     r4, _ = _mitsuba_render(tmp_path / "d")
     assert r4["cache_hit"] is True                               # and stored again, intact
 

@@ -17,19 +17,16 @@ def sun_envmap(scene: Scene, min_width: int = envmod.LATLONG_SIZE[0], sky: bool 
     radius whose integrated irradiance (on a plane facing it) equals the scene's sun
     irradiance. Texels are small against the disk (4 across its radius, up to MAX_ENV_WIDTH:
     a 0.1 degree sun gets 2.3) so the disk is resolved; the irradiance is exact whatever the
-    texel count. Baked in bands of rows and painted only near the sun, so memory stays at the
-    image's own size."""
+    texel count. The sun is painted only in the rows near it, so memory stays at the image's
+    own size."""
     r = math.radians(scene.sun.angular_radius_deg)
     width = min_width
     while 2 * math.pi / width > r / 4 and width < MAX_ENV_WIDTH:
         width *= 2
     height = width // 2
     env = scene.environment
-    img = np.zeros((height, width, 3), np.float32)
-    if sky and env.type != "none":
-        for r0 in range(0, height, 256):
-            rows = range(r0, min(r0 + 256, height))
-            img[r0:rows.stop] = envmod.radiance(env, envmod.latlong_dirs(width, height, rows))
+    img = envmod.bake_latlong(env, width, height) if sky and env.type != "none" else \
+        np.zeros((height, width, 3), np.float32)
     E = np.asarray(scene.sun.irradiance, np.float64)
     if E.max() <= 0:
         return img

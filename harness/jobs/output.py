@@ -15,6 +15,13 @@ def write_json(path, obj):
     atomic.write(path, lambda f: f.write(dumps(obj, indent=2, sort_keys=True) + "\n"), "w")
 
 
+def write_record(path, obj) -> dict:
+    """write_json, returning what a later reader of the file gets (keys sorted, NaN null): the
+    report and results.csv are made from that, so a rebuilt report is the same page."""
+    write_json(path, obj)
+    return json.loads(dumps(obj, sort_keys=True))
+
+
 def dumps(obj, **kw) -> str:
     """Strict JSON: NaN and Infinity (PSNR of identical images is inf) become null, numpy
     scalars and arrays plain numbers and lists."""

@@ -37,12 +37,14 @@ def probe(code, *args, timeout=180):
     return result(start_probe(code, *args), timeout)
 
 
+_KNOWN: dict = {}      # name -> answer: a backend's availability holds for the process
+
+
 def probe_backends(names) -> dict:
     """name -> (ok, device string or why not): each backend's available(), run concurrently
-    in subprocesses (a driver that aborts takes only its probe down)."""
-    procs = {n: start_probe(BACKEND_PROBE, n) for n in names}
-    out = {}
+    in subprocesses (a driver that aborts takes only its probe down), once per process."""
+    procs = {n: start_probe(BACKEND_PROBE, n) for n in dict.fromkeys(names) if n not in _KNOWN}
     for n, p in procs.items():
         r = result(p)
-        out[n] = (r["ok"], r["why"]) if "ok" in r else (False, r["error"])
-    return out
+        _KNOWN[n] = (r["ok"], r["why"]) if "ok" in r else (False, r["error"])
+    return {n: _KNOWN[n] for n in names}

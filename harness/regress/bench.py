@@ -62,13 +62,15 @@ def run_benchmarks(out_json: Path, rounds: int, warmup: int, select: str | None,
     out_json.parent.mkdir(parents=True, exist_ok=True)
     cmd = [python, "-m", "pytest", "tests/benchmarks", "-q", "-p", "no:cacheprovider",
            "--benchmark-enable", "--benchmark-only", f"--benchmark-json={out_json.resolve()}",
-           "--benchmark-save-data", "--benchmark-disable-gc", "-o", "addopts="]
+           "--benchmark-save-data", "--benchmark-disable-gc", "-o", "addopts=", "-p", "no:xdist"]
     if not heavy:
         cmd += ["-m", "not heavy"]
     if select:
         cmd += ["-k", select]
-    env = dict(os.environ, DROPBENCH_BENCH_ROUNDS=str(rounds),
-               DROPBENCH_BENCH_WARMUP=str(warmup), **(env_extra or {}))
+    # one process, timed alone: not a worker of a parallel test run that started it
+    env = {k: v for k, v in os.environ.items() if not k.startswith("PYTEST_XDIST")}
+    env.update(DROPBENCH_BENCH_ROUNDS=str(rounds), DROPBENCH_BENCH_WARMUP=str(warmup),
+               **(env_extra or {}))
     if log is None:
         return subprocess.call(cmd, env=env, cwd=repo, stdout=sys.stderr)
     with open(log, "w") as f:

@@ -1,11 +1,13 @@
-"""Self-contained HTML reports (images embedded as data URIs, opens offline) for a run (one
-point) or a sweep (many), from Jinja2 templates (harness/report/templates): the throughput and
-error table, the charts (harness.report.charts), and per point one row per backend — its image,
-|difference|, SSIM and FLIP maps with colour scales — that zoom and pan together and flip
-against the ground truth (a little plain JavaScript)."""
+"""HTML reports for a run (one point) or a sweep (many), from Jinja2 templates
+(harness/report/templates): the throughput and error table, the charts (harness.report.charts),
+and per point one row per backend — its image, |difference|, SSIM and FLIP maps with colour
+scales — that zoom and pan together and flip against the ground truth (a little plain
+JavaScript). Images are PNG files in report-images/ beside the page (relative paths: the folder
+moves as a whole), or embedded as data URIs with single_file (one file to mail)."""
 from __future__ import annotations
 
 import base64
+import hashlib
 import json
 from functools import lru_cache
 from pathlib import Path
@@ -28,8 +30,39 @@ def _env():
                              autoescape=True, undefined=jinja2.StrictUndefined,
                              trim_blocks=True, lstrip_blocks=True)
     env.filters["num"] = _num
-    env.filters["uri"] = lambda png: "data:image/png;base64," + base64.b64encode(png).decode()
     return env
+
+
+IMAGES_DIR = "report-images"
+IMAGE_MODES = ("all", "last", "none")     # which points of a sweep show their images
+
+
+class _Images:
+    """Where a page's PNGs go: files named by their content in report-images/ (a render shared
+    by several points is one file), or data URIs. `src` gives what an <img> points at."""
+
+    def __init__(self, base: Path, single_file: bool):
+        self.folder, self.single_file, self.used = Path(base) / IMAGES_DIR, single_file, set()
+
+    def src(self, png: bytes | None) -> str | None:
+        if png is None:
+            return None
+        if self.single_file:
+            return "data:image/png;base64," + base64.b64encode(png).decode()
+        name = hashlib.sha256(png).hexdigest()[:20] + ".png"
+        if name not in self.used and not (self.folder / name).exists():
+            output.write_bytes(self.folder / name, png)
+        self.used.add(name)
+        return f"{IMAGES_DIR}/{name}"
+
+    def prune(self):
+        """After the page is written: drop the files an earlier version of it used."""
+        if self.folder.is_dir():
+            for f in self.folder.iterdir():
+                if f.name not in self.used:
+                    f.unlink()
+            if not self.used:
+                self.folder.rmdir()
 
 
 def _asset(name) -> Markup:
@@ -221,9 +254,17 @@ def point_title(p) -> str:
 # --- images and their maps ------------------------------------------------------------------
 
 def _colour_png(values, cmap, lo, hi, curve=lambda t: t) -> bytes:
+    """A map through a 256-colour map as a palette PNG (about half an RGB one's size)."""
+    import io
     from matplotlib import colormaps
+    from PIL import Image
     t = curve(np.clip((np.asarray(values, np.float64) - lo) / (hi - lo), 0, 1))
-    return output.png_bytes(colormaps[cmap](t)[..., :3])
+    cm = colormaps[cmap].resampled(256)
+    img = Image.fromarray(np.clip(t * 256, 0, 255).astype(np.uint8))    # cm's own indexing
+    img.putpalette((cm(np.arange(256))[:, :3] * 255 + 0.5).astype(np.uint8).ravel().tolist())
+    buf = io.BytesIO()
+    img.save(buf, format="PNG", optimize=True)
+    return buf.getvalue()
 
 
 def _colour_bar(cmap, lo, hi, ticks, curve=lambda t: t) -> dict:
@@ -236,8 +277,8 @@ def _colour_bar(cmap, lo, hi, ticks, curve=lambda t: t) -> dict:
             "ticks": [(round(100 * curve((v - lo) / (hi - lo)), 1), f"{v:g}") for v in ticks]}
 
 
-def _picture(png: bytes, shape) -> dict:
-    return {"png": png, "w": int(shape[1]), "h": int(shape[0])}
+def _picture(pics: _Images, png: bytes, shape) -> dict:
+    return {"src": pics.src(png), "w": int(shape[1]), "h": int(shape[0])}
 
 
 def _nice_ceiling(x: float) -> float:
@@ -249,16 +290,20 @@ def _nice_ceiling(x: float) -> float:
 SQRT = np.sqrt                 # 1 - SSIM is mostly small: a square-root scale shows it
 
 
-def _point_images(point, base: Path, gt_id: str, is_open: bool) -> dict:
+def _point_images(point, base: Path, gt_id: str, is_open: bool, pics: _Images | None) -> dict:
+    """A point's image rows; with pics None, only where its frames are (left out of the page)."""
+    out = {"title": point_title(point), "open": is_open, "gt_id": gt_id, "gt": None, "rows": [],
+           "dir": point.get("dir", "."), "left_out": pics is None}
+    if pics is None:
+        return out
     pdir = Path(base) / point.get("dir", ".")
     gts = [g for g in point.get("gt_entries", []) if g["status"] == "ok"]
     gt_img = np.load(pdir / gts[0]["dir"] / "image.npy") if gts else None
-    out = {"title": point_title(point), "open": is_open, "gt_id": gt_id, "gt": None, "rows": []}
     if gt_img is not None:
         g = gts[0]
         shards = (f", {g['shards']} shards ({g.get('cached_shards', 0)} from the cache)"
                   if g.get("shards") else "")
-        out["gt"] = {"image": _picture(output.png_bytes(tonemap(gt_img)), gt_img.shape),
+        out["gt"] = {"image": _picture(pics, output.png_bytes(tonemap(gt_img)), gt_img.shape),
                      "caption": f"{g.get('device', '')}, {g['settings'].get('spp')} spp"
                                 f"{shards}{', cached' if g.get('cache_hit') else ''}"}
     loaded = {}
@@ -275,61 +320,83 @@ def _point_images(point, base: Path, gt_id: str, is_open: bool) -> dict:
         maps = []
         if name in diffs:
             maps.append({"name": "|difference|", "caption": f"scale 0 to {dmax:g}",
-                         "image": _picture(_colour_png(diffs[name], "viridis", 0, dmax),
+                         "image": _picture(pics, _colour_png(diffs[name], "viridis", 0, dmax),
                                            img.shape),
                          "bar": _colour_bar("viridis", 0, dmax, (0, dmax / 2, dmax))})
         if (d / "ssim_map.npy").exists():
             maps.append({"name": "1 − SSIM", "caption": f"SSIM {_num(m.get('ssim'))}, "
                          f"droplet region {_num(m.get('ssim_droplets'))}",
-                         "image": _picture(_colour_png(1 - np.load(d / "ssim_map.npy"),
-                                                       "magma", 0, 1, SQRT), img.shape),
+                         "image": _picture(pics, _colour_png(1 - np.load(d / "ssim_map.npy"),
+                                                             "magma", 0, 1, SQRT), img.shape),
                          "bar": _colour_bar("magma", 0, 1, (0, 0.01, 0.1, 0.3, 0.6, 1), SQRT)})
         if (d / "flip_map.npy").exists():
             maps.append({"name": "FLIP", "caption": f"mean {_num(m.get('flip'))}",
-                         "image": _picture(_colour_png(np.load(d / "flip_map.npy"), "magma",
-                                                       0, 1), img.shape),
+                         "image": _picture(pics, _colour_png(np.load(d / "flip_map.npy"),
+                                                             "magma", 0, 1), img.shape),
                          "bar": _colour_bar("magma", 0, 1, (0, 0.25, 0.5, 0.75, 1))})
         out["rows"].append({"backend": name, "maps": maps,
                             "caption": f"{_num(e.get('frame_ms'), '.1f')} ms; stages (ms): "
                                        f"{stages}",
-                            "image": _picture(output.png_bytes(tonemap(img)), img.shape)})
+                            "image": _picture(pics, output.png_bytes(tonemap(img)), img.shape)})
     return out
 
 
 # --- pages -----------------------------------------------------------------------------------
 
-def _render(title: str, summary: dict, points: list, base: Path, grid=None) -> str:
+def _shown(images: str, i: int, n: int) -> bool:
+    return images == "all" or (images == "last" and i == n - 1)
+
+
+def _render(title: str, summary: dict, points: list, pics: _Images, images: str,
+            grid=None) -> str:
     varying = sorted(grid or {})
     rows = entry_rows(points, varying)
     key = "score" if any(r.get("score") is not None for r in rows) else "ssim_d"
     unconv = sum(not (p.get("gt_status") or {}).get("converged", True) for p in points)
+    scaling, split = charts.scaling(rows), _split(points)
+    if split:
+        split["chart"] = pics.src(split["chart"])
+    n = len(points)
     ctx = {"title": title, "css": _asset("report.css"), "js": _asset("report.js"),
            "scene": summary["scene"], "machine": summary["machine"],
-           "source": summary.get("source"), "grid": grid, "n_points": len(points),
+           "source": summary.get("source"), "grid": grid, "n_points": n,
            "unconverged": unconv, "score_text": SCORE_TEXT, "table": _table(rows),
            "baselines": _baselines(points), "bins": _bins(rows),
            "gt_sentences": [gt_sentence(p) for p in points],
-           "charts": {"speed": charts.speed_error(rows, key), "scaling": charts.scaling(rows),
-                      "culling": charts.culling_speedup(rows, varying),
-                      "bins": charts.radius_bins(rows)},
-           "culling": _culling(rows, varying), "split": _split(points), "box": BOX_PX,
-           "images": [_point_images(p, base, f"gt-{i}", i == len(points) - 1)
+           "charts": {"speed": pics.src(charts.speed_error(rows, key)),
+                      "scaling": pics.src(scaling[0]) if scaling else None,
+                      "culling": pics.src(charts.culling_speedup(rows, varying)),
+                      "bins": pics.src(charts.radius_bins(rows))},
+           "culling": _culling(rows, varying), "split": split, "box": BOX_PX,
+           "images_mode": images,
+           "images": [_point_images(p, pics.folder.parent, f"gt-{i}", i == n - 1,
+                                    pics if _shown(images, i, n) else None)
                       for i, p in enumerate(points)]}
     return _env().get_template("report.html.j2").render(ctx)
 
 
-def write_run(run_dir: Path, summary: dict) -> Path:
-    path = Path(run_dir) / "report.html"
-    output.write_text(path, _render(f"dropbench run: {summary['scene']['name']}", summary,
-                                    [summary["point"]], Path(run_dir)))
+def _write(folder: Path, title: str, summary: dict, points: list, images: str,
+           single_file: bool, grid=None) -> Path:
+    """report.html after its image files (so the page never points at a missing one); then
+    the files an earlier page used and this one does not are removed."""
+    if images not in IMAGE_MODES:
+        from scenes import InputError
+        raise InputError("images", f"must be one of {', '.join(IMAGE_MODES)}, got {images!r}")
+    pics = _Images(folder, single_file)
+    path = Path(folder) / "report.html"
+    output.write_text(path, _render(title, summary, points, pics, images, grid))
+    pics.prune()
     return path
 
 
-def write_sweep(sweep_dir: Path, summary: dict) -> Path:
-    path = Path(sweep_dir) / "report.html"
-    output.write_text(path, _render(f"dropbench sweep: {summary['scene']['name']}", summary,
-                                    summary["points"], Path(sweep_dir), summary["grid"]))
-    return path
+def write_run(run_dir: Path, summary: dict, images="all", single_file=False) -> Path:
+    return _write(Path(run_dir), f"dropbench run: {summary['scene']['name']}", summary,
+                  [summary["point"]], images, single_file)
+
+
+def write_sweep(sweep_dir: Path, summary: dict, images="last", single_file=False) -> Path:
+    return _write(Path(sweep_dir), f"dropbench sweep: {summary['scene']['name']}", summary,
+                  summary["points"], images, single_file, summary["grid"])
 
 
 def read_summary(folder: Path, names=("sweep.json", "summary.json")) -> tuple[str, dict]:
@@ -352,14 +419,17 @@ def read_summary(folder: Path, names=("sweep.json", "summary.json")) -> tuple[st
     raise InputError("folder", f"{folder} holds no {' or '.join(names)}")
 
 
-def rebuild(run_dir: Path) -> Path:
+def rebuild(run_dir: Path, images: str | None = None, single_file=False) -> Path:
+    """images None: the page's default (all of a run, the last point of a sweep)."""
     from scenes import InputError
     from harness.report import results_csv
     name, doc = read_summary(run_dir)
+    write = write_sweep if name == "sweep.json" else write_run
+    opts = {"single_file": single_file, **({"images": images} if images else {})}
     try:
         results_csv.write(Path(run_dir) / "results.csv",
                           doc["points"] if name == "sweep.json" else [doc["point"]])
-        return (write_sweep if name == "sweep.json" else write_run)(Path(run_dir), doc)
+        return write(Path(run_dir), doc, **opts)
     except (KeyError, TypeError, AttributeError, IndexError, FileNotFoundError,
             ValueError) as e:
         raise InputError("folder", f"{Path(run_dir) / name} is incomplete or damaged "
