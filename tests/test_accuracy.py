@@ -57,7 +57,8 @@ def _render_seed(run, tmp_path, seed):
     return np.load(out / "image.npy")
 
 
-@pytest.mark.parametrize("particles", ["1000", "10000",
+@pytest.mark.parametrize("particles", ["1000",       # denser sprays: the same checks, slow
+                                       pytest.param("10000", marks=pytest.mark.slow),
                                        pytest.param("100000", marks=pytest.mark.slow)])
 def test_null_fails_a_second_reference_passes_a_shift_is_seen(particles, tmp_path):
     run = _run(tmp_path, particles, "320x180", "r", "--no-ablation")

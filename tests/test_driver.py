@@ -66,8 +66,8 @@ def check_report(path: Path, base: Path, expect_images=True):
 @pytest.mark.gl
 @pytest.mark.mitsuba
 def test_run_writes_results_and_a_readable_report(tmp_path):
-    p = run_cli("run", "hard-cases:grazing-sun", *TINY, "--gt-spp", "8", "--results", tmp_path,
-                "--name", "r1", "--set", "lod_px=1")
+    p = run_cli("run", "hard-cases:grazing-sun", *TINY, "--gt-spp", "8", "--no-ablation",
+                "--results", tmp_path, "--name", "r1", "--set", "lod_px=1")
     assert p.returncode == 0, p.stderr
     d = tmp_path / "r1"
     summary = json.loads((d / "summary.json").read_text())

@@ -84,6 +84,29 @@ def test_failed_entries_are_rendered_again_on_resume(tmp_path):
 
 
 @pytest.mark.gl
+@pytest.mark.mitsuba
+def test_a_crashed_gt_worker_fails_both_seeds_and_the_run_goes_on(tmp_path):
+    """The GT's two seeds render in one worker: when it dies, both entries say why, the
+    backends are still scored where they can be (not here: no reference), and a resume
+    renders the GT again."""
+    args = ["run", "cloud", *TINY, *IMP, "--gt-spp", "2", "--no-ablation", "--results",
+            tmp_path, "--name", "r"]
+    env = dict(os.environ, DROPBENCH_FAULT="mitsuba:abort")
+    p = subprocess.run([sys.executable, "-m", "harness.cli", *map(str, args)], env=env,
+                       capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    point = _summary(tmp_path / "r")["point"]
+    assert [(g["dir"], g["status"]) for g in point["gt_entries"]] == \
+        [("gt-seed0", "failed"), ("gt-seed1", "failed")]
+    assert all("SIGABRT" in g["reason"] for g in point["gt_entries"])
+    assert point["entries"]["gl-impostor"]["status"] == "ok"
+    assert run_cli(*args).returncode == 0
+    point = _summary(tmp_path / "r")["point"]
+    assert [g["status"] for g in point["gt_entries"]] == ["ok", "ok"]
+    assert point["entries"]["gl-impostor"]["metrics"]["ssim"] is not None
+
+
+@pytest.mark.gl
 def test_two_runs_in_the_same_second_get_two_folders(tmp_path):
     a, b = folders.fresh(tmp_path, "s"), folders.fresh(tmp_path, "s")
     assert a != b and a.is_dir() and b.is_dir()

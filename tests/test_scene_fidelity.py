@@ -163,7 +163,7 @@ def test_run_sweep_and_gt_render_the_edited_file(base_file, base_render, tmp_pat
     assert not np.array_equal(ref, base_render[0])
 
     p = run_cli("run", f, "--backend", "gl-impostor", *FAST, "--gt-spp", "2", "--gt-set",
-                "coverage_spp=1", "--results", tmp_path, "--name", "run")
+                "coverage_spp=1", "--no-ablation", "--results", tmp_path, "--name", "run")
     assert p.returncode == 0, p.stderr
     s = json.loads((tmp_path / "run" / "summary.json").read_text())
     e = s["point"]["entries"]["gl-impostor"]

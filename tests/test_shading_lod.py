@@ -2,6 +2,8 @@
 full model's own averages over a droplet's disc (baked by the real shaders on the GL device),
 droplets are split by their projected radius, and the images stay finite and unchanged above
 the threshold."""
+import functools
+
 import numpy as np
 import pytest
 
@@ -59,6 +61,13 @@ def test_the_sun_table_is_the_full_models_disc_average(backend, sun_dir):
     assert np.ptp(lod.image[inside], axis=0).max() <= 1e-5
 
 
+@functools.lru_cache(maxsize=None)
+def _disc_reference(view, composite):
+    """The float64 disc average of the big droplet seen from `view` (both backends' test)."""
+    sc = _big_droplet((0, -1, 0), sky=True, eye=view)
+    return disc_average(Model(sc, composite=composite), -np.asarray(view), 0.35)
+
+
 @pytest.mark.parametrize("backend", [GLImpostorBackend, GLTessBackend])
 @pytest.mark.parametrize("composite", ["opaque", "transmit"])
 @pytest.mark.parametrize("view", [(0, 0, 12), (3, 8, 8.5), (-6, -4, 9.5), (2, -11, 4)])
@@ -75,7 +84,7 @@ def test_the_environment_table_is_the_full_models_disc_average(backend, composit
     lod = render(sc, backend=backend, composite=composite,
                  shade_lod_px=projected_radius_px(sc)[0] * 1.5)
     assert "DROPLET_FLAT" in lod.extra["defines"] and "SUN_TABLE" not in lod.extra["defines"]
-    col, tr = disc_average(Model(sc, composite=composite), -np.asarray(view), 0.35)
+    col, tr = _disc_reference(view, composite)
     inside = lod.coverage > 0.99
     assert inside.sum() > 20000
     want = col + tr * render(bare, backend=backend, composite=composite).image[inside]

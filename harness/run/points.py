@@ -96,6 +96,21 @@ def finished(old: dict | None) -> bool:
                                     *old.get("references", {}).values()])
 
 
+def _seeds(ref: dict, st: dict, seeds: list, point_dir: Path, timeout_s, progress) -> list:
+    """A fixed-spp GT's seeds in one worker (one scene load; each seed its own job folder,
+    record and cache entry): the entries in seed order."""
+    subs = [f"gt-seed{s}" for s in seeds]
+    job = {**ref, "backend": reference_name(), "settings": st,
+           "shards": [{"seed": s, "out": str(point_dir / sub)} for s, sub in zip(seeds, subs)]}
+    rs = isolate.run_isolated(job, timeout_s)
+    rs = rs if isinstance(rs, list) else [dict(rs) for _ in subs]          # the batch failed
+    for r, sub in zip(rs, subs):
+        r["dir"] = sub
+        if progress:
+            progress(f"{reference_name()} ({sub})", r)
+    return rs
+
+
 def run_point(ref: dict, settings: dict, point_dir: Path, gt: dict | None,
               timeout_s: float = isolate.TIMEOUT_S, progress=None, client=None, config=None,
               old: dict | None = None, ablation: bool = True, borrowed=()) -> dict:
@@ -132,8 +147,8 @@ def run_point(ref: dict, settings: dict, point_dir: Path, gt: dict | None,
                                                 client)
     elif gt is not None:
         base = {k: v for k, v in gt.items() if k != "seeds"}
-        for seed in gt.get("seeds", (0, 1)):
-            gt_entries.append(job(reference_name(), {**base, "seed": seed}, f"gt-seed{seed}"))
+        gt_entries = _seeds(ref, base, list(gt.get("seeds", (0, 1))), point_dir, timeout_s,
+                            progress)
     entries = {name: old["entries"][name] if kept(old.get("entries", {}).get(name))
                else job(name, st, name) for name, st in settings.items()
                if name != reference_name() and name not in borrowed}
