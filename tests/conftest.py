@@ -7,11 +7,14 @@ import pytest
 NEEDS = {"gl": "gl-tess", "mitsuba": "mitsuba", "vtk": "vtk-sphere"}
 
 
-# The files that take longest, first: with `./dropbench test` (a file per worker at a time)
-# the workers then finish together instead of one waiting for the last long file.
-LONG_FIRST = ("test_bench_workflow.py", "test_accuracy.py", "test_converge.py",
-              "test_results_integrity.py", "test_report_browser.py", "test_driver.py",
-              "test_scene_fidelity.py", "test_sun_nee.py")
+# The files that take longest, longest first (measured: docs/measurements/test-time.md):
+# `./dropbench test` hands whole files to its workers in this order, so they finish together
+# instead of one waiting for a long file started last.
+LONG_FIRST = ("test_accuracy.py", "test_bench_workflow.py", "test_converge.py",
+              "test_driver.py", "test_results_integrity.py", "test_scene_fidelity.py",
+              "test_sun_nee.py", "test_report_browser.py", "test_shading_lod.py",
+              "test_interdroplet.py", "test_local_env.py", "test_bad_input.py",
+              "test_mitsuba_alignment.py", "test_droplet_files.py")
 
 
 @pytest.hookimpl(trylast=True)          # after -k/-m deselection: probe only what will run
