@@ -7,23 +7,11 @@ import pytest
 NEEDS = {"gl": "gl-tess", "mitsuba": "mitsuba", "vtk": "vtk-sphere"}
 
 
-# The files that take longest, longest first (measured: docs/measurements/test-time.md):
-# `./dropbench test` hands whole files to its workers in this order, so they finish together
-# instead of one waiting for a long file started last.
-LONG_FIRST = ("test_accuracy.py", "test_bench_workflow.py", "test_converge.py",
-              "test_driver.py", "test_results_integrity.py", "test_scene_fidelity.py",
-              "test_sun_nee.py", "test_report_browser.py", "test_shading_lod.py",
-              "test_interdroplet.py", "test_local_env.py", "test_bad_input.py",
-              "test_mitsuba_alignment.py", "test_droplet_files.py")
-
-
 @pytest.hookimpl(trylast=True)          # after -k/-m deselection: probe only what will run
 def pytest_collection_modifyitems(config, items):
     """The gl / mitsuba / vtk markers gate: where the probe fails, those tests skip with its reason
     (and a test that needs GL without the marker fails loudly instead of skipping)."""
     from harness.jobs.probe import probe_backends
-    rank = {name: i for i, name in enumerate(LONG_FIRST)}
-    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))     # stable
     needed = {m for item in items for m in NEEDS if m in item.keywords}
     probes = probe_backends([NEEDS[m] for m in sorted(needed)])          # concurrently
     for item in items:
@@ -31,6 +19,30 @@ def pytest_collection_modifyitems(config, items):
             ok, why = probes[NEEDS[mark]]
             if not ok:
                 item.add_marker(pytest.mark.skip(reason=f"no {mark}: {why}"))
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    """Under xdist, a test marked `serial` (it times something against a baseline of the same
+    machine) runs while no other test does, its fixtures' set-up included: a readers-writer
+    lock over the workers, with a turnstile so a waiting serial test is not starved."""
+    if not hasattr(item.config, "workerinput"):
+        yield
+        return
+    import fcntl
+    # the run's temporary folder (each worker's basetemp is inside it; pytest prunes old ones)
+    run = item.config._tmp_path_factory.getbasetemp().parent
+    serial = item.get_closest_marker("serial") is not None
+    with open(run / "serial-turnstile.lock", "a") as turn, open(run / "serial-room.lock", "a") as room:
+        fcntl.flock(turn, fcntl.LOCK_EX if serial else fcntl.LOCK_SH)
+        if not serial:
+            fcntl.flock(turn, fcntl.LOCK_UN)         # only waits while a serial test waits
+        fcntl.flock(room, fcntl.LOCK_EX if serial else fcntl.LOCK_SH)
+        try:
+            yield
+        finally:
+            fcntl.flock(room, fcntl.LOCK_UN)
+            fcntl.flock(turn, fcntl.LOCK_UN)
 
 
 @pytest.fixture(autouse=True)

@@ -11,6 +11,7 @@ pytestmark = pytest.mark.gl
 SELECT = "(test_gl and tess and spray and 1e4 and cascade) or test_control"
 
 
+@pytest.mark.serial        # baseline and compare back to back: a quiet machine, as documented
 def test_seeded_regression_caught_same_code_not(tmp_path):
     # threshold 20 %: two runs of the same code differ by a few percent here; switching the
     # cascade off costs about 2x on tire spray 10^4 with 4 layers (see the culling table)
