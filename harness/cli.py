@@ -682,8 +682,8 @@ def _images_arg(x, default):
     from harness.report.page import IMAGE_MODES
     x.add_argument("--images", choices=IMAGE_MODES, default=default,
                    help="which points' images the report shows (every point, the last one, "
-                   "none; default: " + (default or "all of a run, the last point of a sweep")
-                   + "); the rest are linked to their folders")
+                   "none); the rest are linked to their folders"
+                   + ("" if default else "; a run's default: all, a sweep's: last"))
 
 
 def _gt_set_arg(x):
