@@ -11,15 +11,16 @@ import numpy as np
 from scenes import atomic
 
 
-def write_json(path, obj):
-    atomic.write(path, lambda f: f.write(dumps(obj, indent=2, sort_keys=True) + "\n"), "w")
+def write_json(path, obj) -> str:
+    text = dumps(obj, indent=2, sort_keys=True) + "\n"
+    atomic.write(path, lambda f: f.write(text), "w")
+    return text
 
 
 def write_record(path, obj) -> dict:
     """write_json, returning what a later reader of the file gets (keys sorted, NaN null): the
     report and results.csv are made from that, so a rebuilt report is the same page."""
-    write_json(path, obj)
-    return json.loads(dumps(obj, sort_keys=True))
+    return json.loads(write_json(path, obj))
 
 
 def dumps(obj, **kw) -> str:
