@@ -27,6 +27,9 @@ from .display import tonemap
 os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
 
 IBL_IRRADIANCE_PX, IBL_PREFILTER_PX, IBL_PREFILTER_SAMPLES = 16, 32, 64
+# VTK's split-sum BRDF table: 512 px by default, 0.8 s of each prepare on llvmpipe; at 128 px
+# (a smooth function, read bilinearly) the droplets' images were bit-identical (tire spray)
+LUT_PX = 128
 
 # ParaView's "Sphere" shader preset for the Point Gaussian representation
 SPHERE_SPLAT = """//VTK::Color::Impl
@@ -227,6 +230,7 @@ class _VTKPeer(Backend):
                 ren.UseSphericalHarmonicsOff()     # VTK computes them for 2D images only
                 ren.GetEnvMapIrradiance().SetIrradianceSize(IBL_IRRADIANCE_PX)
                 ren.GetEnvMapPrefiltered().SetPrefilterMaxSamples(IBL_PREFILTER_SAMPLES)
+                ren.GetEnvMapLookupTable().SetLUTSize(LUT_PX)
         if settings["opacity"] < 1:
             ren.UseDepthPeelingOn()
             ren.SetMaximumNumberOfPeels(8)

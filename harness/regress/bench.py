@@ -62,7 +62,8 @@ def run_benchmarks(out_json: Path, rounds: int, warmup: int, select: str | None,
     out_json.parent.mkdir(parents=True, exist_ok=True)
     cmd = [python, "-m", "pytest", "tests/benchmarks", "-q", "-p", "no:cacheprovider",
            "--benchmark-enable", "--benchmark-only", f"--benchmark-json={out_json.resolve()}",
-           "--benchmark-save-data", "--benchmark-disable-gc", "-o", "addopts=", "-p", "no:xdist"]
+           "--benchmark-save-data", "--benchmark-disable-gc", "-o", "addopts=", "-p", "no:xdist",
+           "-p", "no:hypothesispytest"]     # no benchmark uses it; its import is 1 s a run
     if not heavy:
         cmd += ["-m", "not heavy"]
     if select:
