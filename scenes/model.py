@@ -197,8 +197,9 @@ class Camera:
 class Sun:
     direction: tuple = (0.3, -0.8, -0.5)   # direction the light travels
     irradiance: tuple = (3.0, 2.9, 2.7)    # RGB, W/m^2-like units, on a plane facing the sun
-    # the path tracer's sun disk (GL: a delta light). 0.1-2 deg changed neither the GT's noise
-    # nor its GL agreement measurably (dropbench knobs); 0.5 needs half the map width of 0.27
+    # the sun's disc (GL's sun_model = paper: a delta light). 0.1-2 deg changed neither the
+    # GT's noise nor its GL agreement measurably (dropbench knobs, with the paper's GL sun);
+    # 0.5 needs half the map width of 0.27
     angular_radius_deg: float = 0.5
 
     def __post_init__(self):

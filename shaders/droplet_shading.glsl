@@ -1,6 +1,7 @@
 // Droplet shading (paper 2.2): Snell refraction of the view ray, Lambert + Cook-Torrance for
 // the sun on the front and back points (directly or through the droplet), the Fresnel
-// weights of Table 1, Bouguer absorption, cubemap reflection / refraction.
+// weights of Table 1, Bouguer absorption, cubemap reflection / refraction. With SUN_SPLATS
+// (sun_model = physical) the sun's light is a sphere's instead (sun_table.glsl).
 // Switches (compiled in only when the scene needs them): HAS_SUN, HAS_DIFFUSE,
 // HAS_ABSORPTION, HAS_ENV, COMPOSITE_OPAQUE, PATHS_FIRST, LOCAL_SCREEN, LOCAL_PROBE,
 // LOCAL_TRACE, OCCLUDER_SHADOW (occluder_trace.glsl), and
@@ -172,6 +173,8 @@ DropletShade shade_droplet(vec3 P, vec3 C, float R, vec3 eye) {
     vec3 a_view = absorb(chord);
 #ifdef SUN_TABLE
     col += SUN_SHADOW * sun_table(C, R, eye);    // the sun terms' footprint average
+#elif defined(SUN_SPLATS)
+    col += SUN_SHADOW * sun_splats(P, C, R, eye);    // the sphere's orders at their exits
 #elif defined(HAS_SUN)
     vec3 L = u_sun_dir;
     vec3 back = vec3(0.0);

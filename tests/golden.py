@@ -14,7 +14,8 @@ DIR = Path(__file__).parent / "data" / "golden"
 # changes the pipeline's path (culling modes, peeling, supersampling, LOD variants), and the GT
 CASES = {
     "tess-tire": ("gl-tess", "tire-spray", 20000, (96, 54), {}),
-    "impostor-tire-paper": ("gl-impostor", "tire-spray", 20000, (96, 54), {"shade_lod_px": 0}),
+    "impostor-tire-paper": ("gl-impostor", "tire-spray", 20000, (96, 54), {"shade_lod_px": 0,
+                                                                         "sun_model": "paper"}),
     "tess-cascade-transmit": ("gl-tess", "tire-spray", 20000, (96, 54),
                               {"culling": "cascade", "composite": "transmit",
                                "peel_layers": 4}),
@@ -22,10 +23,11 @@ CASES = {
                      {"culling": "occlusion-hiz", "supersample": 2, "small_px": 0.3}),
     "tess-paper-split": ("gl-tess", "cloud", 3000, (64, 36),
                          {"orientation": "paper", "shading_point": "facet",
-                          "draw_vertices": 200, "culling": "occlusion"}),
+                          "draw_vertices": 200, "culling": "occlusion",
+                          "sun_model": "paper"}),
     "tess-close": ("gl-tess", "hard-cases:close-corner", None, (48, 27), {"fixed_level": 5}),
     "impostor-grazing": ("gl-impostor", "hard-cases:grazing-sun", None, (48, 27),
-                         {"refracted_paths": "first"}),
+                         {"refracted_paths": "first", "sun_model": "paper"}),
     "impostor-rain-transmit": ("gl-impostor", "rain", 3000, (64, 36),
                                {"composite": "transmit", "culling": "cascade"}),
     "mitsuba-tire": ("mitsuba", "tire-spray", 20000, (48, 27), {"spp": 16}),

@@ -204,7 +204,8 @@ def test_knobs_measure_variance_and_mismatch(tmp_path):
     gl = {(r["sun_deg"], r["roughness"]): np.load(d / "points" / f"sun{r['sun_deg']:g}-a"
                                                    f"{r['roughness']:g}" / "gl-tess" / "image.npy")
           for r in rows}
-    assert np.array_equal(gl[(0.5, 0.02)], gl[(2, 0.02)])       # GL's sun is a delta light
+    # GL's physical sun has the disc (the paper's is a delta light: tests/test_gl_sun_physics)
+    assert not np.array_equal(gl[(0.5, 0.02)], gl[(2, 0.02)])
     assert not np.array_equal(gl[(0.5, 0.02)], gl[(0.5, 0.3)])   # roughness is GL's too
     assert (d / "knobs.csv").read_text().count("\n") == 5 and (d / "knobs.png").exists()
 

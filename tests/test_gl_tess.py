@@ -79,6 +79,10 @@ def test_fixed_level_and_behind_camera():
     assert fr.counts["primitives_layer0"] == 2 * 10 ** 2
 
 
+# the float64 model (tests/reference_model.py) is the paper's shading
+PAPER = {"sun_model": "paper"}
+
+
 def _shading_scene(**mat):
     cam = Camera(position=(0, 0, 2.2), target=(0, 0, 0), resolution=(160, 120), fov_y_deg=30)
     return Scene("shade", cam, Droplets([[0, 0, 0]], [0.25]), material=Material(**mat),
@@ -95,7 +99,7 @@ def _shading_scene(**mat):
 @pytest.mark.parametrize("composite", ["transmit", "opaque"])
 def test_shading_matches_float64_model(mat, composite):
     scene = _shading_scene(**mat)
-    fr = render(scene, fixed_level=64, composite=composite, peel_layers=2)
+    fr = render(scene, fixed_level=64, composite=composite, peel_layers=2, **PAPER)
     # pixels well inside the droplet (away from the rim, where facets and coverage differ)
     dist = silhouette_distance_px(scene)
     py, px = np.nonzero(dist < -3)
@@ -116,7 +120,7 @@ def test_depth_peeling_matches_cpu_compositing():
     cam = Camera(position=(0, 0, 2.5), target=(0, 0, 0), resolution=(160, 120), fov_y_deg=35)
     scene = Scene("peel", cam, Droplets(c, r), material=Material(roughness=0.3),
                   environment=Environment(), sun=Sun(irradiance=(1, 1, 1)))
-    fr = render(scene, fixed_level=48, peel_layers=8, composite="transmit")
+    fr = render(scene, fixed_level=48, peel_layers=8, composite="transmit", **PAPER)
     assert 3 <= fr.counts["layers_used"] < 8      # stopped early at an empty layer
     # away from any rim, in the image interior
     dists = np.stack([silhouette_distance_px(scene, k) for k in range(12)])
@@ -127,21 +131,22 @@ def test_depth_peeling_matches_cpu_compositing():
     err = np.abs(got - want) / (np.abs(want) + 0.02)
     assert np.percentile(err, 99) < 2e-3, np.percentile(err, [50, 99, 100])
     # with one layer only the nearest droplets show: the result must differ where they overlap
-    one = render(scene, fixed_level=48, peel_layers=1, composite="transmit")
+    one = render(scene, fixed_level=48, peel_layers=1, composite="transmit", **PAPER)
     assert np.abs(one.image - fr.image).max() > 0.01
 
 
 def test_switched_off_effects_change_nothing_else():
     base = dict(ior=1.333, roughness=0.2, absorption=(2.0, 1.0, 0.5))
-    f0 = render(_shading_scene(**base, diffuse_weight=0.0), fixed_level=32)
-    f1 = render(_shading_scene(**base, diffuse_weight=1.0), fixed_level=32)
-    fh = render(_shading_scene(**base, diffuse_weight=0.5), fixed_level=32)
+    f0 = render(_shading_scene(**base, diffuse_weight=0.0), fixed_level=32, **PAPER)
+    f1 = render(_shading_scene(**base, diffuse_weight=1.0), fixed_level=32, **PAPER)
+    fh = render(_shading_scene(**base, diffuse_weight=0.5), fixed_level=32, **PAPER)
     assert "HAS_DIFFUSE" not in f0.extra["defines"] and "HAS_DIFFUSE" in f1.extra["defines"]
     # the diffuse term adds linearly; everything else is the same with it compiled out
     np.testing.assert_allclose(fh.image - f0.image, 0.5 * (f1.image - f0.image), atol=2e-6)
-    g0 = render(_shading_scene(ior=1.333, roughness=0.2, absorption=(0, 0, 0)), fixed_level=32)
+    g0 = render(_shading_scene(ior=1.333, roughness=0.2, absorption=(0, 0, 0)), fixed_level=32,
+                **PAPER)
     g1 = render(_shading_scene(ior=1.333, roughness=0.2, absorption=(1e-9, 1e-9, 1e-9)),
-                fixed_level=32)
+                fixed_level=32, **PAPER)
     assert "HAS_ABSORPTION" not in g0.extra["defines"] and "HAS_ABSORPTION" in g1.extra["defines"]
     np.testing.assert_allclose(g0.image, g1.image, atol=2e-6)
 

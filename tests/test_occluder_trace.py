@@ -94,7 +94,8 @@ def _wall_and_box():
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_a_droplet_sees_exactly_the_occluders_its_rays_meet(backend):
     sc = _wall_and_box()
-    img = render(sc, backend=backend, local_env="trace", shade_lod_px=0).image
+    img = render(sc, backend=backend, local_env="trace", shade_lod_px=0,
+                 sun_model="paper").image      # the float64 model is the paper's
     cam = sc.camera
     inside = silhouette_distance_px(sc) < -1.5          # whole pixels of the droplet
     py, px = np.nonzero(inside)

@@ -35,27 +35,31 @@ def _big_droplet(sun_dir, sky=False, droplets=True, eye=(0, 0, 12)):
 @pytest.mark.parametrize("backend", [GLImpostorBackend, GLTessBackend])
 @pytest.mark.parametrize("sun_dir", [(0.0, -1.0, 0.2), (0.3, -0.8, -0.5), (0.6, 0.2, 0.7),
                                      (0.2, 0.3, -0.9)])
-def test_the_sun_table_is_the_full_models_disc_average(backend, sun_dir):
-    """Full model at every pixel of a big droplet, averaged over its disc, against the
-    table every pixel of the same droplet reads with shade_lod_px above its radius.
-    Measured 2.3-4.4 % apart here: the table's linear interpolation between 64 angles and
+@pytest.mark.parametrize("sun_model,rtol", [("physical", 0.01), ("paper", 0.05)])
+def test_the_sun_table_is_the_full_models_disc_average(backend, sun_dir, sun_model, rtol):
+    """The resolved droplet's sun at every pixel of a big droplet, averaged over its disc,
+    against the table every pixel of the same droplet reads with shade_lod_px above its
+    radius. physical: each order's splat against the orders' sum, measured within 0.4 % here
+    (0.4 % is the raster's coverage; before the splat was evaluated where the pixel's ray
+    crosses the droplet's plane, a splat near the centre or the limb was 5-6 % off). paper:
+    measured 2.3-4.4 % apart here: the table's linear interpolation between 64 angles and
     the reference's own perspective (its view direction varies by +-1.7 degrees over the
-    disc, against lobes of ~0.6 degrees); a wrong angle convention, radius bin or missing
+    disc, against lobes of ~0.6 degrees). A wrong angle convention, radius bin or missing
     term is off by far more."""
     scene = _big_droplet(sun_dir)
     r = projected_radius_px(scene)[0]
     assert r > 80
     # supersampled: the rim, where Fresnel reflection peaks, counts by its area (black
     # background, so a pixel's value is coverage x the droplet's radiance there)
-    full = render(scene, backend=backend, supersample=4)
-    lod = render(scene, backend=backend, shade_lod_px=r * 1.5)
+    full = render(scene, backend=backend, supersample=4, sun_model=sun_model)
+    lod = render(scene, backend=backend, shade_lod_px=r * 1.5, sun_model=sun_model)
     ((group, n),) = lod.counts["groups"].items()
     assert group.endswith("-lod") and n == 1
     assert full.coverage.sum() > 20000
     a = full.image.sum((0, 1)) / full.coverage.sum()
     b = lod.image.sum((0, 1)) / lod.coverage.sum()
     assert np.all(a > 1e-3), a
-    np.testing.assert_allclose(b, a, rtol=0.05)
+    np.testing.assert_allclose(b, a, rtol=rtol)
     # the table gives one value per droplet: flat over the disc
     inside = lod.coverage > 0.99
     assert np.ptp(lod.image[inside], axis=0).max() <= 1e-5

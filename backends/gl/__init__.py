@@ -46,7 +46,8 @@ UNIT = {"env": 0, "opaque_depth": 1, "prev_depth": 2, "acc_color": 3, "acc_trans
         "layer_color": 5, "layer_transmit": 6, "hiz": 7, "prev_id": 8, "opaque_color": 9,
         "tex": 10, "probe": 11, "sun_table": 12, "env_table": 13,
         "env_table_t": 14, "medium": 15, "medium_table": 16, "medium_table_sun": 17,
-        "medium_light": 18, "medium_sun": 19, "occ_nodes": 20, "occ_tris": 21, "occ_tex": 22}
+        "medium_light": 18, "medium_sun": 19, "occ_nodes": 20, "occ_tris": 21, "occ_tex": 22,
+        "sun_orders": 23, "sun_exit": 24}
 
 
 class ShaderError(RuntimeError):

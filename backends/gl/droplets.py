@@ -12,6 +12,7 @@ A frame runs the stages in order: opaque (-> probe) -> cull -> (draw layer k -> 
 layer k-1)* -> resolve (which composes the last layer)."""
 from __future__ import annotations
 
+import math
 import os
 import time
 from dataclasses import dataclass, field
@@ -145,6 +146,13 @@ class GLDropletBackend(Backend):
                             "occluders' own triangles, ray traced: exactly the occluder a ray "
                             "meets, the cubemap where it meets none)", str,
                             choices=("cubemap", "screen", "probe", "probe+screen", "trace")),
+        "sun_model": Option("physical", "the sun's light from a droplet: 'physical' (a "
+                            "sphere's scattering by order, p = 0 ... 8: Fresnel per "
+                            "polarisation, the rainbows, absorption along the chords, the sun's "
+                            "disc, the roughness; each order a splat at its exit point, from a "
+                            "table traced once per material) or 'paper' (the paper's Lambert + "
+                            "Cook-Torrance lobes at the front and back points, the refracted sun "
+                            "by the entry solver)", str, choices=("physical", "paper")),
         "sun_shadow": Option("none", "the occluders' shadow on droplets: 'none' (the sun "
                              "reaches every droplet, the paper) or 'occluders' (a ray toward "
                              "the sun from each droplet's centre through the occluders' "
@@ -234,7 +242,10 @@ class GLDropletBackend(Backend):
         self.medium = (Medium(ctx, scene.droplets.centers, scene.droplets.radii)
                        if self.defs["INTERDROPLET"] and scene.count else None)
         self.uni = self._uniforms(scene, settings)
-        self.sun_table = self._table(SunTable, "SUN_TABLE", specs, scene)
+        # the physical sun's table serves every droplet (splats); the paper's, those shaded
+        # by the level of detail
+        self.sun_table = self._table(SunTable, "SUN_SPLATS" if self.defs["SUN_SPLATS"]
+                                     else "SUN_TABLE", specs, scene)
         self.env_table = self._table(EnvTable, "DROPLET_FLAT", specs, scene)
         self.medium_tables = self._medium_tables(specs, scene)
         if self.medium is not None:
@@ -250,7 +261,9 @@ class GLDropletBackend(Backend):
     def _defines(self, scene, settings) -> dict:
         """The shading library's switches shared by every group's programs."""
         m, sun = scene.material, scene.sun
-        return {"HAS_ENV": self.opaque.has_env, "HAS_SUN": max(sun.irradiance) > 0,
+        has_sun = max(sun.irradiance) > 0
+        return {"HAS_ENV": self.opaque.has_env, "HAS_SUN": has_sun,
+                "SUN_SPLATS": has_sun and settings["sun_model"] == "physical",
                 "HAS_DIFFUSE": m.diffuse_weight > 0,
                 "HAS_ABSORPTION": max(m.absorption) > 0,
                 "COMPOSITE_OPAQUE": settings["composite"] == "opaque",
@@ -338,14 +351,17 @@ class GLDropletBackend(Backend):
                                  f"on elevation only ({', '.join(SYMMETRIC)})")
             on = [sp for sp in specs if len(sp.ids)]
         else:
-            on = [sp for sp in specs if sp.defines.get(define) and len(sp.ids)]
+            on = [sp for sp in specs if (sp.defines.get(define) or self.defs.get(define))
+                  and len(sp.ids)]
         if not on:
             return None
         if self.opaque.env_tex is not None:
             bind({"env": self.opaque.env_tex})          # the bake reads the environment
         ids = np.concatenate([sp.ids for sp in on])
+        kw = ({"sun_radius": math.radians(scene.sun.angular_radius_deg)} if cls is SunTable
+              else {})
         table = cls(self.ctx, self.defs, self.uni, scene.droplets.radii[ids],
-                    inputs=(self.opaque.env_digest,))
+                    inputs=(self.opaque.env_digest,), **kw)
         for sp in on:
             sp.uniforms.update(table.uniforms)
         return table
@@ -359,7 +375,7 @@ class GLDropletBackend(Backend):
         uni = {**self.uni, **self.env_table.uniforms,
                **(self.sun_table.uniforms if self.sun_table is not None else {})}
         bind({"env_table": self.env_table.color, "env_table_t": self.env_table.transmit,
-              **({"sun_table": self.sun_table.texture} if self.sun_table is not None else {})})
+              **(self.sun_table.textures() if self.sun_table is not None else {})})
         radii = scene.droplets.radii
         inputs = (self.opaque.env_digest, self.env_table.key,
                   self.sun_table.key if self.sun_table is not None else None)
@@ -611,7 +627,7 @@ class GLDropletBackend(Backend):
         if self.opaque.env_tex is not None:
             bind({"env": self.opaque.env_tex})
         if self.sun_table is not None:
-            bind({"sun_table": self.sun_table.texture})
+            bind(self.sun_table.textures())
         if self.env_table is not None:
             bind({"env_table": self.env_table.color, "env_table_t": self.env_table.transmit})
         if self.medium is not None:

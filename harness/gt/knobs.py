@@ -10,7 +10,8 @@ the same scene is rendered as S GT shards and once by the GL backend; per point:
 - mismatch: droplet-region SSIM of GL against the GT (mean, and median-of-means), and the
   relative difference of the droplet-region mean radiance (noise-robust: a bias, not noise).
 
-The sun radius does not change the GL image (delta light); roughness changes both."""
+Both knobs change both images (GL's sun_model = physical traces the sun's disc; with
+sun_model = paper the sun is a delta light there)."""
 from __future__ import annotations
 
 import csv
