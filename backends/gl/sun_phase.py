@@ -1,12 +1,13 @@
 """The sun's light from a droplet as a sphere scatters it (sun_model=physical): float64 rays
 traced through a rough unit sphere, per Debye order p (the number of chords inside), with
-Fresnel per polarisation at each microfacet (GGX, visible normals, the scene's roughness), the
-sun's disc, and the paper's Lambert term when the material has one (as the GT's blend of a
-dielectric and a white diffuse). Reflected and transmitted rays both go on at every interface
-(no Fresnel choice noise); origins, disc and microfacet samples come from a scrambled Sobol
-sequence. The trace keeps each order's chord lengths, so absorption and the droplet's radius
-are applied afterwards (`table`): one trace per material and sun, kept on disk
-(~/.cache/dropbench/gl-sun-tables), serves every scene.
+Fresnel per polarisation at each microfacet (GGX, visible normals, the scene's roughness) and
+the paper's Lambert term when the material has one (as the GT's blend of a dielectric and a
+white diffuse). Reflected and transmitted rays both go on at every interface (no Fresnel
+choice noise); origins and microfacet samples come from a scrambled Sobol sequence. The
+trace is of a point sun and keeps sums (power, chord length, exit point), so the sun's disc
+(a convolution over the angle), absorption and the droplet's radius are applied afterwards
+(`table`): one trace per material, kept on disk (~/.cache/dropbench/gl-sun-tables), serves
+every sun and scene.
 
 What it gives the GL shaders (shaders/sun_table.glsl), against the angle between the view
 direction and the sun's (720 bins over 0..180 degrees):
@@ -28,7 +29,7 @@ import numpy as np
 
 ENTRIES = 7                  # p0, p1, p2 inner/outer branch, p3 inner/outer branch, p >= 4
 ORDERS = 8                   # chords traced; what is still inside after them is dropped
-RAYS = 1 << 20
+RAYS = 1 << 18          # 1.6 s here; texel noise 0.7 % median, 2.9 % p95 (against 2^22)
 CHUNK = 1 << 17
 FAULT = "DROPBENCH_GL_SUN_FAULT"    # a planted fault for tests: "order1" drops p = 1
 
@@ -122,7 +123,7 @@ class _Bins:
 
     def add(self, entry, w, length, x, s, d_sun):
         """w: (k,) power; length: chord length inside (unit sphere); x: exit points; s: exit
-        directions; d_sun: the sun direction each ray came from (its disc sample)."""
+        directions; d_sun: the light's travel direction before (+z)."""
         if not len(w):
             return
         view_sun = np.arccos(np.clip(-_dot(s, d_sun), -1, 1))     # view vs sun: pi - theta
@@ -153,16 +154,13 @@ def _entry_of(p, b, ior):
     return np.where(b < bow, 2 * p - 2, 2 * p - 1)
 
 
-def _trace_chunk(bins, q, rays, ior, alpha, sun_radius, diffuse, drop):
-    """One chunk of rays; q: (k, dims) Sobol points."""
+def _trace_chunk(bins, q, rays, ior, alpha, diffuse, drop):
+    """One chunk of rays from a point sun along +z; q: (k, dims) Sobol points."""
     k = len(q)
     b = np.sqrt(q[:, 0])
-    x = np.stack([b, np.zeros(k), -np.sqrt(1 - b * b)], 1)          # the light travels +z
+    x = np.stack([b, np.zeros(k), -np.sqrt(1 - b * b)], 1)
     d = np.tile([0.0, 0.0, 1.0], (k, 1))
-    # the sun's disc: the direction measured from, uniform in solid angle
-    ct = 1 - q[:, 1] * (1 - math.cos(sun_radius))
-    st, ph = np.sqrt(np.maximum(1 - ct * ct, 0)), 2 * math.pi * q[:, 2]
-    d_sun = np.stack([st * np.cos(ph), st * np.sin(ph), ct], 1)
+    d_sun = d.copy()
     keep = 1 - diffuse
     r, wr, t, wt = _interface(d, x, ior, alpha, q[:, 3], q[:, 4])
     w0 = np.full(k, math.pi / rays)                          # unit irradiance on pi
@@ -196,58 +194,80 @@ def _trace_chunk(bins, q, rays, ior, alpha, sun_radius, diffuse, drop):
 
 @dataclass(frozen=True)
 class Trace:
-    """What the rays gave, per (entry, texel): radiance over pi r^2 per unit irradiance
-    without absorption, the mean and variance of the chord length (unit sphere), and where
-    the light leaves (mean offset toward the light's travel across the view, spread; radii)."""
+    """What the rays from a point sun gave: per (entry, texel) the sums of power w, w l,
+    w l^2 (l the chord length inside, unit sphere), w u and w (u^2 + v^2) / 2 (u, v where it
+    leaves, toward the light's travel and across, in radii). Sums, so the sun's disc is a
+    convolution of them over the angle (`table`)."""
     angles: int
-    radiance: np.ndarray     # (ENTRIES, angles)
-    chord: np.ndarray        # (ENTRIES, angles, 2)
-    exit: np.ndarray         # (ENTRIES, angles, 2)
+    mom: np.ndarray          # (5, ENTRIES, angles)
 
 
-def measure(ior, alpha, sun_radius, diffuse=0.0, angles=720, rays=None, seed=7,
-            fault="") -> Trace:
+def measure(ior, alpha, diffuse=0.0, angles=720, rays=None, seed=7, fault="") -> Trace:
     from scipy.stats import qmc
     rays = rays or RAYS
     bins = _Bins(angles)
     eng = qmc.Sobol(7 + 2 * ORDERS, scramble=True, seed=seed)
     drop = 1 if fault == "order1" else -1
     for _ in range(max(rays // CHUNK, 1)):
-        _trace_chunk(bins, eng.random(min(CHUNK, rays)), rays, ior, alpha, sun_radius,
-                     diffuse, drop)
-    w, wl, wl2, wu, wr2 = bins.mom
+        _trace_chunk(bins, eng.random(min(CHUNK, rays)), rays, ior, alpha, diffuse, drop)
+    return Trace(angles, bins.mom)
+
+
+def disc_kernel(sun_radius: float, angles: int) -> np.ndarray:
+    """The sun's disc across the scattering angle (a half circle of its angular radius),
+    integrated over each bin's width, as weights on bin offsets -m ... m."""
+    width = math.pi / angles
+    m = int(math.ceil(sun_radius / width + 0.5))
+    x = (np.arange((2 * m + 1) * 64) + 0.5) / 64 * width - (m + 0.5) * width
+    prof = np.sqrt(np.maximum(sun_radius ** 2 - x * x, 0)) if sun_radius > 0 else \
+        (np.abs(x) < 0.5 * width / 64).astype(float)
+    ker = prof.reshape(2 * m + 1, 64).sum(1)
+    return ker / ker.sum()
+
+
+def _blur(mom: np.ndarray, ker: np.ndarray) -> np.ndarray:
+    """Convolve along the last (angle) axis; the ends mirror (0 and 180 degrees are axes of
+    the scattering's symmetry)."""
+    m = len(ker) // 2
+    if m == 0:
+        return mom
+    pad = np.concatenate([mom[..., m:0:-1], mom, mom[..., -2:-m - 2:-1]], -1)
+    out = np.zeros_like(mom)
+    for i, w in enumerate(ker):
+        out += w * pad[..., i:i + mom.shape[-1]]
+    return out
+
+
+def table(trace: Trace, radii, chi, sun_radius: float) -> PhaseTable:
+    """The trace under the sun's disc, absorbed in droplets of each radius (chi: 1/length per
+    channel): each entry's exp(-chi r l) averaged over its chord lengths as a gamma
+    distribution of their mean and variance (exact as the spread goes to 0; measured against
+    the traced rays' own average at roughness 0.01 and 0.1, chi r 0.02-7: within 1.5 % per
+    texel (99th percentile), 0.04 % in energy)."""
+    bins = _Bins(trace.angles)
+    w, wl, wl2, wu, wr2 = _blur(trace.mom, disc_kernel(sun_radius, trace.angles))
     safe = np.maximum(w, 1e-300)
     lm, um = wl / safe, wu / safe
-    return Trace(angles, w / bins.solid_angles()[None] / math.pi,
-                 np.stack([lm, np.maximum(wl2 / safe - lm * lm, 0)], -1),
-                 np.stack([um, np.sqrt(np.maximum(wr2 / safe - 0.5 * um * um, 0))], -1))
-
-
-def table(trace: Trace, radii, chi) -> PhaseTable:
-    """The trace absorbed in droplets of each radius (chi: 1/length per channel): each
-    entry's exp(-chi r l) averaged over its chord lengths as a gamma distribution of their
-    mean and variance (exact as the spread goes to 0; measured against the traced rays' own
-    average at roughness 0.01 and 0.1, chi r 0.02-7: within 1.5 % per texel (99th
-    percentile), 0.04 % in energy)."""
+    radiance = w / bins.solid_angles()[None] / math.pi                     # (E, A)
+    exit_ = np.stack([um, np.sqrt(np.maximum(wr2 / safe - 0.5 * um * um, 0))], -1)
     k = np.outer(np.asarray(radii, float), np.asarray(chi, float))[:, None, None, :]
-    mean = trace.chord[None, ..., 0, None]
-    var = trace.chord[None, ..., 1, None]
+    mean = lm[None, ..., None]
+    var = np.maximum(wl2 / safe - lm * lm, 0)[None, ..., None]
     scale = var / np.maximum(mean, 1e-300)                   # gamma: shape mean / scale
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         gamma = np.exp(-(mean / np.maximum(scale, 1e-300)) * np.log1p(k * scale))
     att = np.where(scale > 1e-12, gamma, np.exp(-k * mean))
-    orders = trace.radiance[None, ..., None] * att                        # (bins, E, A, 3)
-    return PhaseTable(trace.angles, orders.sum(1), orders, trace.exit)
+    orders = radiance[None, ..., None] * att                               # (bins, E, A, 3)
+    return PhaseTable(trace.angles, orders.sum(1), orders, exit_)
 
 
 def cached(ior, alpha, sun_radius, radii, chi, diffuse=0.0, angles=720) -> PhaseTable:
     """table() of measure(), the trace kept on disk (DROPBENCH_TABLE_CACHE/gl, default
     ~/.cache/dropbench/gl-sun-tables) under a key of its arguments and this file's source:
-    one trace per material and sun serves every radius and absorption."""
+    one trace per material serves every sun, radius and absorption."""
     from scenes import atomic
     fault = os.environ.get(FAULT, "")
-    args = (float(ior), float(alpha), float(sun_radius), float(diffuse), int(angles), RAYS,
-            fault)
+    args = (float(ior), float(alpha), float(diffuse), int(angles), RAYS, fault)
     key = hashlib.sha256(repr((args, hashlib.sha256(Path(__file__).read_bytes()).hexdigest()))
                          .encode()).hexdigest()[:24]
     base = os.environ.get("DROPBENCH_TABLE_CACHE")
@@ -256,13 +276,12 @@ def cached(ior, alpha, sun_radius, radii, chi, diffuse=0.0, angles=720) -> Phase
     f = root / f"{key}.npz"
     try:
         with np.load(f) as z:
-            t = Trace(int(z["angles"]), z["radiance"], z["chord"], z["exit"])
+            t = Trace(int(z["angles"]), z["mom"])
     except (OSError, KeyError, ValueError):
-        t = measure(ior, alpha, sun_radius, diffuse, angles, fault=fault)
+        t = measure(ior, alpha, diffuse, angles, fault=fault)
         try:
             root.mkdir(parents=True, exist_ok=True)
-            atomic.write(f, lambda fh: np.savez(fh, angles=t.angles, radiance=t.radiance,
-                                                chord=t.chord, exit=t.exit))
+            atomic.write(f, lambda fh: np.savez(fh, angles=t.angles, mom=t.mom))
         except OSError:
             pass                 # a read-only home: measured again next time
-    return table(t, radii, chi)
+    return table(t, radii, chi, sun_radius)
