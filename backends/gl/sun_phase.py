@@ -29,7 +29,7 @@ import numpy as np
 
 ENTRIES = 7                  # p0, p1, p2 inner/outer branch, p3 inner/outer branch, p >= 4
 ORDERS = 8                   # chords traced; what is still inside after them is dropped
-RAYS = 1 << 18          # 1.6 s here; texel noise 0.7 % median, 2.9 % p95 (against 2^22)
+RAYS = 1 << 18               # 1.6 s here; texel noise 0.7 % median, 2.9 % p95 (vs 2^22)
 CHUNK = 1 << 17
 FAULT = "DROPBENCH_GL_SUN_FAULT"    # a planted fault for tests: "order1" drops p = 1
 
@@ -155,7 +155,9 @@ def _entry_of(p, b, ior):
 
 
 def _trace_chunk(bins, q, rays, ior, alpha, diffuse, drop):
-    """One chunk of rays from a point sun along +z; q: (k, dims) Sobol points."""
+    """One chunk of rays from a point sun along +z; q: (k, dims) Sobol points (dimension 0:
+    the impact parameter, 3-4 the entry's microfacet, 5-6 the Lambert direction, 5 + 2p and
+    6 + 2p the exit of order p; 1-2 are unused, the disc's before it became a convolution)."""
     k = len(q)
     b = np.sqrt(q[:, 0])
     x = np.stack([b, np.zeros(k), -np.sqrt(1 - b * b)], 1)
