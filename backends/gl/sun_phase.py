@@ -121,15 +121,16 @@ class _Bins:
         self.n = angles
         self.mom = np.zeros((5, ENTRIES, angles))   # sum w, w l, w l^2, w u, w (u^2 + v^2)/2
 
-    def add(self, entry, w, length, x, s, d_sun):
+    def add(self, entry, w, length, x, s):
         """w: (k,) power; length: chord length inside (unit sphere); x: exit points; s: exit
-        directions; d_sun: the light's travel direction before (+z)."""
+        directions (the light travelled along +z before)."""
         if not len(w):
             return
-        view_sun = np.arccos(np.clip(-_dot(s, d_sun), -1, 1))     # view vs sun: pi - theta
+        view_sun = np.arccos(np.clip(-s[:, 2], -1, 1))           # view vs sun: pi - theta
         j = np.minimum((view_sun / math.pi * self.n).astype(int), self.n - 1)
         perp = x - _dot(x, s)[:, None] * s
-        e1 = d_sun - _dot(d_sun, s)[:, None] * s
+        e1 = -s[:, 2:3] * s
+        e1[:, 2] += 1.0                                             # +z across the view
         e1 /= np.maximum(np.linalg.norm(e1, axis=1, keepdims=True), 1e-12)
         u = _dot(perp, e1)
         v2 = np.maximum(_dot(perp, perp) - u * u, 0)
@@ -139,9 +140,11 @@ class _Bins:
                                  w * 0.5 * (u * u + v2))):
             self.mom[q] += np.bincount(idx, val, size).reshape(ENTRIES, self.n)
 
-    def solid_angles(self):
-        edges = np.arange(self.n + 1) * (math.pi / self.n)
-        return 2 * math.pi * (np.cos(edges[:-1]) - np.cos(edges[1:]))
+
+def _solid_angles(angles: int) -> np.ndarray:
+    """Each bin's solid angle (bins of the angle between view and sun over 0..pi)."""
+    edges = np.arange(angles + 1) * (math.pi / angles)
+    return 2 * math.pi * (np.cos(edges[:-1]) - np.cos(edges[1:]))
 
 
 def _entry_of(p, b, ior):
@@ -162,17 +165,16 @@ def _trace_chunk(bins, q, rays, ior, alpha, diffuse, drop):
     b = np.sqrt(q[:, 0])
     x = np.stack([b, np.zeros(k), -np.sqrt(1 - b * b)], 1)
     d = np.tile([0.0, 0.0, 1.0], (k, 1))
-    d_sun = d.copy()
     keep = 1 - diffuse
     r, wr, t, wt = _interface(d, x, ior, alpha, q[:, 3], q[:, 4])
     w0 = np.full(k, math.pi / rays)                          # unit irradiance on pi
-    bins.add(0, keep * w0 * wr.mean(1), np.zeros(k), x, r, d_sun)
+    bins.add(0, keep * w0 * wr.mean(1), np.zeros(k), x, r)
     if diffuse > 0:                                                 # white Lambert, outside
         cu, phi = np.sqrt(q[:, 5]), 2 * math.pi * q[:, 6]
         tt, bb = _basis(x)
         sq = np.sqrt(1 - cu * cu)
         s = (sq * np.cos(phi))[:, None] * tt + (sq * np.sin(phi))[:, None] * bb + cu[:, None] * x
-        bins.add(0, diffuse * w0, np.zeros(k), x, s, d_sun)
+        bins.add(0, diffuse * w0, np.zeros(k), x, s)
     w = keep * w0[:, None] * wt              # per polarisation: the power is their mean
     d, length = t, np.zeros(k)
     for p in range(1, ORDERS + 1):
@@ -184,14 +186,13 @@ def _trace_chunk(bins, q, rays, ior, alpha, diffuse, drop):
         r, wr, t, wt = _interface(d, -x, 1 / ior, alpha, u1, u2)
         out = 0.5 * (w * wt).sum(1) * keep
         if p != drop:
-            bins.add(_entry_of(p, b, ior), out, length, x, t, d_sun)
+            bins.add(_entry_of(p, b, ior), out, length, x, t)
         w = w * wr * keep
         d = r
         # rays whose power inside is spent go no further (what they drop is below 1e-6 each)
         live = w.sum(1) > 1e-6 * w0
         if not live.all():
-            w, d, x, length, b, q, d_sun, w0 = (a[live] for a in (w, d, x, length, b, q,
-                                                                  d_sun, w0))
+            w, d, x, length, b, q, w0 = (a[live] for a in (w, d, x, length, b, q, w0))
 
 
 @dataclass(frozen=True)
@@ -246,11 +247,10 @@ def table(trace: Trace, radii, chi, sun_radius: float) -> PhaseTable:
     distribution of their mean and variance (exact as the spread goes to 0; measured against
     the traced rays' own average at roughness 0.01 and 0.1, chi r 0.02-7: within 1.5 % per
     texel (99th percentile), 0.04 % in energy)."""
-    bins = _Bins(trace.angles)
     w, wl, wl2, wu, wr2 = _blur(trace.mom, disc_kernel(sun_radius, trace.angles))
     safe = np.maximum(w, 1e-300)
     lm, um = wl / safe, wu / safe
-    radiance = w / bins.solid_angles()[None] / math.pi                     # (E, A)
+    radiance = w / _solid_angles(trace.angles)[None] / math.pi                     # (E, A)
     exit_ = np.stack([um, np.sqrt(np.maximum(wr2 / safe - 0.5 * um * um, 0))], -1)
     k = np.outer(np.asarray(radii, float), np.asarray(chi, float))[:, None, None, :]
     mean = lm[None, ..., None]
