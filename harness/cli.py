@@ -691,7 +691,7 @@ def _gt_set_arg(x):
                    help="other ground-truth (reference backend) settings")
 
 
-def _run_args(x):
+def _run_args(x, gt_target=None):
     _scene_args(x, default="tire-spray")
     x.add_argument("--backend", action="append",
                    help="backend to run (repeatable; default: every available one)")
@@ -699,7 +699,7 @@ def _run_args(x):
                    help="backend setting; unscoped keys go to every backend that has them")
     x.add_argument("--gt-spp", type=POSITIVE_INT, default=64, help="ground-truth samples per "
                    "pixel (with --gt-target: per shard)")
-    _converge_args(x, "gt-", target=None)
+    _converge_args(x, "gt-", target=gt_target)
     _cluster_args(x, "GT shards (run) or whole points (sweep) run on them; concurrent renders "
                   "share the machine, so their timings are not comparable")
     _gt_set_arg(x)
@@ -731,10 +731,12 @@ def _add_render(sub):
 
 
 def _add_runs(sub):
-    for cmd, helptext in (("run", "one scene: the backends, the ground truth, a report"),
-                          ("demo", "the main job: 'run' on the default scene (tire-spray)")):
+    for cmd, helptext, target in (
+            ("run", "one scene: the backends, the ground truth, a report", None),
+            ("demo", "the main job: 'run' on the default scene (tire-spray), its ground truth "
+             "rendered until it converges", CONVERGE["target"])):
         m = sub.add_parser(cmd, help=helptext)
-        _run_args(m)
+        _run_args(m, target)
         m.set_defaults(fn=cmd_run)
     sw = sub.add_parser("sweep", help="the cartesian product of --grid values, resumable")
     _run_args(sw)

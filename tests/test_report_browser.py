@@ -108,7 +108,8 @@ def _exercise(d, report, shots):
 @pytest.mark.gl
 @pytest.mark.mitsuba
 def test_the_demo_report_works_in_a_browser(tmp_path, browser):
-    p = run_cli("demo", *TINY, "--results", tmp_path, "--name", "demo")
+    # the demo's GT converges in shards: two of them are enough for its report
+    p = run_cli("demo", *TINY, "--gt-max-spp", "16", "--results", tmp_path, "--name", "demo")
     assert p.returncode == 0, p.stderr
     html = (tmp_path / "demo" / "report.html").read_text()
     assert "data:image" not in html and 'src="report-images/' in html

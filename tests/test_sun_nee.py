@@ -183,6 +183,66 @@ def test_a_planted_fault_fails_the_brute_force_check(fault, theta, shadowed, bru
     assert not ok.all()
 
 
+LENS_PX = 15        # the lens droplet's radius in pixels
+LENS_RAYS = 1 << 19  # its table: roughness 0.2 is smooth, a quarter of the rays will do
+
+
+def _lens_scene():
+    """A glint seen only in another droplet: a 15 px droplet (the lens) in a black box's
+    shadow, and 400 small ones (1-2 px) lit around it, 3-6 lens radii away (none in front of
+    it). All the lens's light is the sun through a droplet its paths enter after it: that
+    estimator (sun_nee.FarField) against brute force. Roughness 0.2 and a 2-degree sun, so
+    the brute force converges in seconds."""
+    px = 0.5 * RES / math.tan(math.radians(FOV) / 2)
+    ra = LENS_PX * DIST / px
+    rng = np.random.default_rng(1)
+    d = rng.normal(size=(1600, 3))
+    c = d / np.linalg.norm(d, axis=1, keepdims=True) * rng.uniform(3, 6, (1600, 1)) * ra
+    c = c[~((c[:, 2] > 0) & (np.linalg.norm(c[:, :2], axis=1) < 1.5 * ra))][:400]
+    th = math.radians(60.0)
+    u = np.array([math.sin(th), 0.0, math.cos(th)])
+    black = Checker(a=(0.0, 0.0, 0.0), b=(0.0, 0.0, 0.0))
+    box = Box(center=tuple(-u * 8 * ra), size=(2.4 * ra,) * 3, texture=black)
+    cam = Camera(position=(0.0, 0.0, DIST), target=(0.0, 0.0, 0.0), fov_y_deg=FOV,
+                 resolution=(RES, RES), near=0.01)
+    return Scene("sun-lens", cam, Droplets(np.vstack([[0.0, 0.0, 0.0], c]),
+                                           np.concatenate([[ra], rng.uniform(0.06, 0.12, 400)
+                                                           * ra])),
+                 occluders=(box,), environment=Environment(type="none"),
+                 sun=Sun(direction=tuple(u), irradiance=(1.0, 1.0, 1.0),
+                         angular_radius_deg=SUN_DEG),
+                 material=Material(roughness=0.2, absorption=(2.0, 1.0, 0.5)))
+
+
+def _lens_light(img):
+    y, x = np.mgrid[:RES, :RES] + 0.5
+    return img.sum(-1)[(x - RES / 2) ** 2 + (y - RES / 2) ** 2 <= (0.98 * LENS_PX) ** 2].sum()
+
+
+@pytest.fixture(scope="module")
+def lens_brute_force():
+    s = _lens_scene()
+    return [[_lens_light(_render(s, sun="pathtraced", spp=4096, seed=k))] for k in range(8)]
+
+
+def test_a_glint_seen_in_another_droplet_agrees_with_brute_force(lens_brute_force):
+    s = _lens_scene()
+    nee = _lens_light(_render(s, sun="nee", spp=512, sun_polarisation="rgb",
+                              sun_rays=LENS_RAYS))
+    ok, mean = _agrees(np.array([nee]), lens_brute_force)
+    assert ok.all(), (nee, mean)
+
+
+@pytest.mark.parametrize("fault", ["order1", "visibility", "nearfield"])
+def test_a_planted_fault_fails_the_lens_check(fault, lens_brute_force, monkeypatch):
+    # read when the backend prepares (its table's cache key too): in process, no new table
+    monkeypatch.setenv("DROPBENCH_SUN_FAULT", fault)
+    nee = _lens_light(_render(_lens_scene(), sun="nee", spp=512, sun_polarisation="rgb",
+                               sun_rays=LENS_RAYS))
+    ok, _ = _agrees(np.array([nee]), lens_brute_force)
+    assert not ok.all()
+
+
 def test_without_the_sun_nee_is_todays_gt():
     """Sun irradiance 0: the estimator has nothing to do, the image is the path tracer's."""
     import dataclasses

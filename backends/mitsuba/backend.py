@@ -48,6 +48,11 @@ class MitsubaBackend(Backend):
                       "leaves, sun_nee.py; the path tracer does the rest) or 'pathtraced' (met "
                       "by chance, as every other path: the cross-check)", str,
                       choices=("nee", "pathtraced")),
+        "sun_beyond_first": Option("table", "with sun = nee: the sun through each droplet a "
+                                   "path enters after its first vertex (a glint seen in "
+                                   "another droplet): 'table' (the orders' table averaged over "
+                                   "the droplet's disc, sun_nee.FarField) or 'pathtraced' (met "
+                                   "by chance)", str, choices=("table", "pathtraced")),
         "sun_polarisation": Option("fresnel", "with sun = nee: Fresnel of the sun's orders per "
                                    "polarisation ('fresnel', as light is) or averaged at each "
                                    "interface ('rgb', as the path tracer's RGB mode has it)",
@@ -123,7 +128,14 @@ class MitsubaBackend(Backend):
         integ.sun_orders = self.table.orders
         integ.sun_emitter = mi.load_dict({"type": "envmap",
                                           "bitmap": mi.Bitmap(sun_envmap(scene, sky=False))})
-        g = sun_nee.glints(scene, self.table, translate.droplet_offsets(scene, self.s))
+        offsets = translate.droplet_offsets(scene, self.s)
+        if self.s["sun_beyond_first"] == "table":
+            levels = (None if self.s["geometry"] == "exact"
+                      else translate.droplet_levels(scene, self.s["mesh_tol_px"]))
+            lookups = sun_nee.droplet_lookups([x for x in (self.mi_scene, bounce) if x],
+                                              scene, levels)
+            integ.far_field = sun_nee.FarField(mi, self.table, scene, lookups, offsets)
+        g = sun_nee.glints(scene, self.table, offsets)
         to_sun = -np.asarray(scene.sun.direction, np.float64)
         to_sun /= np.linalg.norm(to_sun)
         sun_scene = {"none": self.mi_scene, "envonly": bounce,

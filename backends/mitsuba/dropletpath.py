@@ -53,6 +53,9 @@ class DropletPath(mi.SamplingIntegrator):
         # environment's radiance in a direction is the sun's. -1: every path gets the sun.
         self.sun_orders = props.get("sun_orders", -1)
         self.sun_emitter = None
+        # ... and the sun through every droplet a path enters later (sun_nee.FarField), whose
+        # paths get no sun here either
+        self.far_field = None
 
     def sample(self, scene, sampler, ray, medium=None, active=True):
         if self.ablation == "none":
@@ -80,7 +83,8 @@ class DropletPath(mi.SamplingIntegrator):
         prev_si = dr.zeros(mi.SurfaceInteraction3f)
         prev_pdf = mi.Float(1.0)
         prev_delta = mi.Bool(True)
-        first_only = mi.Bool(False)      # every vertex so far on the camera ray's droplet
+        on_drop = mi.Bool(False)         # every vertex since the path entered a droplet on it
+        entered = mi.UInt32(0)           # the depth at which it entered
         prev_no_sun = mi.Bool(False)     # the vertex the ray left is the estimator's
         while dr.hint(active, max_iterations=self.max_depth, label="dropletpath"):
             # isolated: a ray that has left a droplet meets nothing but the environment (it
@@ -104,8 +108,10 @@ class DropletPath(mi.SamplingIntegrator):
             mis = mis_weight(prev_pdf, scene.pdf_emitter_direction(prev_si, ds, ~prev_delta))
             L += beta * mis * self.escape_less_sun(si, ds.emitter.eval(si, active),
                                                    active & prev_no_sun)
-            first_only, no_sun = self.estimators_vertex(si, depth, first_only,
-                                                        arrived_inside, from_inside)
+            on_drop, entered, no_sun, later = self.estimators_vertex(
+                si, depth, on_drop, entered, arrived_inside, from_inside)
+            if self.far_field is not None:
+                L += beta * self.far_field.radiance(scene, si, ray.o, active & later)
             active_next = (depth + 1 < self.max_depth) & si.is_valid()
             L += beta * self.emitter_sample(scene, si, bsdf, ctx, sampler, isolated,
                                             active_next, no_sun)
@@ -146,16 +152,21 @@ class DropletPath(mi.SamplingIntegrator):
         return beta, active & (~rr | (sampler.next_1d() < rr_prob))
 
     # -- sun = nee: the paths that are the estimator's get no sun ---------------------------
-    def estimators_vertex(self, si, depth, first_only, arrived_inside, from_inside):
-        """(on the camera ray's droplet only, and is this vertex the estimator's): a path
-        stays on its first droplet while it travels inside it (a camera inside one is left
-        to the path tracer); sunlight reaching it here has crossed `depth` chords."""
+    def estimators_vertex(self, si, depth, on_drop, entered, arrived_inside, from_inside):
+        """(on a droplet since the path entered it, the depth it entered at, is this vertex
+        the estimator's, did the path enter a droplet here after its first vertex): a path
+        stays on a droplet while it travels inside it (a camera inside one is left to the
+        path tracer); sunlight reaching it here has crossed depth - entered chords."""
         droplet = si.is_valid() & (si.shape.emitter() == None)               # noqa: E711
-        first_only = dr.select(depth == 0, droplet & ~from_inside,
-                               first_only & arrived_inside & si.is_valid())
+        enters = droplet & ~arrived_inside & ~from_inside
+        on_drop = dr.select(enters, True, on_drop & arrived_inside & si.is_valid())
+        entered = dr.select(enters, depth, entered)
         if self.sun_orders < 0:
-            return first_only, mi.Bool(False)
-        return first_only, first_only & (depth <= self.sun_orders)
+            return on_drop, entered, mi.Bool(False), mi.Bool(False)
+        no_sun = on_drop & (depth - entered <= self.sun_orders)
+        if self.far_field is None:                   # the first droplet's paths only
+            no_sun &= entered == 0
+        return on_drop, entered, no_sun, enters & (depth > 0)
 
     def escape_less_sun(self, si, Le, no_sun):
         """A BSDF sample that left the estimator's vertex and escaped: its environment

@@ -40,7 +40,8 @@ SPREAD = 16                 # bins of where on the sphere the light leaves, acro
 RAYS = 1 << 21
 STOP = 1e-4                 # the trace ends once the power still inside is below this share
 # planted faults, for the tests that must fail with them: 'fresnel' (every reflectance 10 %
-# high), 'order1' (p = 1 dropped), 'visibility' (no visibility test)
+# high), 'order1' (p = 1 dropped), 'visibility' (no visibility test), 'nearfield' (FarField
+# reads every droplet as if seen from far away)
 FAULT = "DROPBENCH_SUN_FAULT"
 
 
@@ -242,6 +243,7 @@ def cached_table(mi, bsdf_key: str, ior: float, sun_radius: float, polarisation:
     from scenes import atomic
     src = Path(__file__).read_bytes()
     fault = os.environ.get(FAULT, "")
+    fault = fault if fault == "fresnel" else ""          # the only fault in the trace
     key = hashlib.sha256(repr((bsdf_key, ior, sun_radius, polarisation, rays, mi.__version__,
                                mi.variant(), hashlib.sha256(src).hexdigest(), fault)).encode())
     root = Path(os.environ.get("DROPBENCH_TABLE_CACHE",
@@ -394,3 +396,132 @@ def splat(g: Glints, keep: np.ndarray, resolution) -> np.ndarray:
     px = g.pixel[keep]
     np.add.at(img, (px[:, 1], px[:, 0]), g.radiance[keep])
     return img.astype(np.float32)
+
+
+KAPPAS = 48                 # the far field's near-field axis: kappa = r / distance, squared-spaced
+
+
+class FarField:
+    """The sun through every droplet a path enters from outside after its first vertex (a glint
+    seen reflected in or through another droplet), for the integrator.
+
+    A path from vertex o that enters droplet C gets, instead of the radiance at the point it
+    happened to hit, the radiance averaged over C's disc as o sees it: the orders' light that
+    reaches o (their intensity toward o, each read at theta - kappa x, kappa = r / |o - C|, as
+    the camera's glints are: the near field of a droplet seen from close by), over r^2 pi. That
+    is the same in expectation wherever the vertex's BSDF is smooth over C's solid angle, or a
+    pixel's paths sweep C's disc (a sub-pixel image of C). Found by chance instead, these paths
+    are the rare, huge samples that kept the mean GT at 0.97
+    (docs/measurements/sun-nee-reference.md).
+    Tables (numpy, here): per order and branch, intensity against (kappa, theta), and chords."""
+
+    def __init__(self, mi, table: Table, scene, lookups, offset_frac: np.ndarray):
+        import drjit as dr
+        self.mi, self.dr = mi, dr
+        fault = os.environ.get(FAULT, "")
+        kap = (np.arange(KAPPAS) / (KAPPAS - 1)) ** 2 * (fault != "nearfield")
+        theta = (np.arange(BINS) + 0.5) / BINS * math.pi
+        near = np.zeros((table.orders + 1, 2, KAPPAS, BINS))
+        for k, kappa in enumerate(kap):
+            near[:, :, k] = sum(_interp(table.intensity[:, :, j], theta - kappa * X_SPREAD[j])
+                                for j in range(SPREAD))
+        if fault == "order1":
+            near[1] = 0
+        chi = np.asarray(scene.material.absorption, np.float64)
+        self.absorbs = bool(chi.max() > 0)
+        if not self.absorbs:                    # one table: the orders' sum
+            near = near.sum(axis=(0, 1), keepdims=True)
+        self.entries = near.shape[0] * near.shape[1]
+        self.near = mi.Float(near.ravel().astype(np.float32))
+        self.chord = mi.Float(table.chord.ravel().astype(np.float32))
+        self.chi = mi.Color3f(*map(float, chi))
+        u = np.asarray(scene.sun.direction, np.float64)
+        u /= np.linalg.norm(u)
+        self.u = mi.Vector3f(*map(float, u))
+        self.E = mi.Color3f(*(float(e) / math.pi for e in scene.sun.irradiance))
+        self.visibility = fault != "visibility"
+        # the droplet a hit is on: shape id -> first ordinal, then the mesh's level groups
+        ids, order, groups = lookups
+        self.start, self.groups = mi.UInt32(ids), groups
+        C = scene.droplets.centers.astype(np.float64)[order]
+        R = scene.droplets.radii.astype(np.float64)[order]
+        lift = R * (1 + offset_frac[order])
+        self.C = mi.Point3f(*C.T.astype(np.float32))
+        self.R = mi.Float(R.astype(np.float32))
+        self.pole = mi.Point3f(*(C - u * lift[:, None]).T.astype(np.float32))
+
+    def ordinal(self, si, active):
+        """The droplet ordinal of a droplet hit: its shape's first, plus, in the merged mesh,
+        the face's droplet within its level group."""
+        dr, mi = self.dr, self.mi
+        first = dr.gather(mi.UInt32, self.start, dr.reinterpret_array(mi.UInt32, si.shape),
+                          active)
+        prim = mi.UInt32(si.prim_index)
+        off = mi.UInt32(0)
+        for face0, faces, group_first in self.groups:      # at most 7 icosphere levels
+            off = dr.select(prim >= face0, group_first + (prim - face0) // faces, off)
+        return first + off
+
+    def radiance(self, scene, si, o, active):
+        """Radiance toward o, averaged over the disc of the droplet `si` entered from o."""
+        dr, mi = self.dr, self.mi
+        i = self.ordinal(si, active)
+        c = dr.gather(mi.Point3f, self.C, i, active)
+        r = dr.gather(mi.Float, self.R, i, active)
+        v = o - c
+        dist = dr.norm(v)
+        x = dr.acos(dr.clip(dr.dot(self.u, v) / dist, -1, 1)) / dr.pi * BINS - 0.5
+        i0 = mi.UInt32(dr.clip(dr.floor(x), 0, BINS - 1))
+        i1 = dr.minimum(i0 + 1, BINS - 1)
+        t = dr.clip(x - mi.Float(i0), 0, 1)
+        y = dr.sqrt(dr.clip(r / dist, 0, 1)) * (KAPPAS - 1)
+        k0 = mi.UInt32(dr.clip(dr.floor(y), 0, KAPPAS - 2))
+        s = dr.clip(y - mi.Float(k0), 0, 1)
+        L = mi.Color3f(0)
+        for e in range(self.entries):
+            def at(k, j):
+                return dr.gather(mi.Float, self.near, (e * KAPPAS + k) * BINS + j, active)
+            f = ((at(k0, i0) * (1 - t) + at(k0, i1) * t) * (1 - s)
+                 + (at(k0 + 1, i0) * (1 - t) + at(k0 + 1, i1) * t) * s)
+            if self.absorbs:
+                chord = (dr.gather(mi.Float, self.chord, e * BINS + i0, active) * (1 - t)
+                         + dr.gather(mi.Float, self.chord, e * BINS + i1, active) * t)
+                L += f * dr.exp(-self.chi * (r * chord))
+            else:
+                L += f
+        if self.visibility:
+            lit = ~scene.ray_test(mi.Ray3f(dr.gather(mi.Point3f, self.pole, i, active),
+                                           -self.u), active)
+            L = dr.select(lit, L, 0)
+        return dr.select(active, self.E * L, 0)
+
+
+def droplet_lookups(mi_scenes, scene, levels) -> tuple:
+    """(shape id -> first droplet ordinal, droplet index per ordinal, mesh level groups
+    (first face, faces per droplet, first ordinal)) for the droplet shapes of `mi_scenes`:
+    'droplet_i' spheres (ordinal i) or the merged 'droplets' mesh, whose droplets are laid
+    out level by level (geometry.droplet_mesh); `levels` None for spheres."""
+    import drjit as dr
+    import mitsuba as mi
+    ids = {}
+    for s in mi_scenes:
+        for sh, k in zip(s.shapes(), np.array(dr.reinterpret_array(mi.UInt32, s.shapes_dr()))):
+            name = sh.id()
+            if name == "droplets":
+                ids[int(k)] = 0
+            elif name.startswith("droplet_"):
+                ids[int(k)] = int(name[len("droplet_"):])
+    table = np.zeros(max(ids, default=0) + 1, np.uint32)
+    for k, v in ids.items():
+        table[k] = v
+    if levels is None:
+        return table, np.arange(scene.count), [(0, 1 << 30, 0)]
+    from .geometry import icosphere
+    order, groups, face0 = [], [], 0
+    for lv in np.unique(levels):
+        idx = np.flatnonzero(levels == lv)
+        faces = len(icosphere(int(lv))[1])
+        groups.append((face0, faces, sum(map(len, order))))
+        order.append(idx)
+        face0 += faces * len(idx)
+    return table, np.concatenate(order), groups
