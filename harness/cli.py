@@ -13,7 +13,7 @@ import numpy as np
 from scenes import InputError
 from harness.gt import floor as floormod
 from harness.jobs import output
-from harness.gt.converge import DEFAULTS as CONVERGE
+from harness.gt.converge import ABLATION_MAX_SPP, DEMO_ABLATION_SPP, DEFAULTS as CONVERGE
 from harness.jobs.isolate import TIMEOUT_S
 
 RESULTS = Path("results")
@@ -269,7 +269,7 @@ def cmd_run(a):
     avail, unavailable, gt = _probe(classes, gt)
     settings = runset.split_settings(_settings(a.set), avail)
     config = points.config_id(scene.id, runset.effective_settings(settings, avail), gt,
-                              not a.no_ablation)
+                              _ablation(a))
     run_dir = _run_folder(a, scene)
     old = points.claim(run_dir, scene, config)
     if not a.quiet and not a.json:
@@ -277,7 +277,7 @@ def cmd_run(a):
     with _cluster(a, wanted=bool(gt and gt.get("target"))) as client:
         point = points.run_point(points.scene_ref(run_dir, scene), settings, run_dir, gt,
                                a.timeout, _say(a, _entry_progress), client, config=config,
-                               old=old, ablation=not a.no_ablation)
+                               old=old, ablation=_ablation(a))
     point["dir"] = "."
     for n, why in unavailable.items():
         point["entries"][n] = {"status": "unavailable", "reason": why, "backend": n}
@@ -367,7 +367,7 @@ def cmd_sweep(a):
     base_scene = _scene(a)
     results = folders.writable(Path(a.results))
     name = folders.check_name(a.name) if a.name else \
-        sweeps.sweep_name(base_scene, grid, classes, base_sets, gt, not a.no_ablation)
+        sweeps.sweep_name(base_scene, grid, classes, base_sets, gt, _ablation(a))
     sweep_dir = results / name
     # every point's scene and settings are built and checked before any is rendered
     scenes = {(a.particles, a.seed, tuple(base_scene.camera.resolution)): base_scene}
@@ -382,7 +382,7 @@ def cmd_sweep(a):
         settings = runset.split_settings(sets, classes)
         scene = scenes[key]
         config = points.config_id(scene.id, runset.effective_settings(settings, classes), gt,
-                                  not a.no_ablation)
+                                  _ablation(a))
         todo.append((values, sweep_dir / "points" / sweeps.point_id(values), scene, settings,
                      config, runset.effective_settings(settings, classes)))
     shared = points.shared_renders([(t[2].id, t[5]) for t in todo])
@@ -396,7 +396,7 @@ def cmd_sweep(a):
     with bar, _cluster(a) as client:
         points = points.run_points(plan, sweep_dir, gt, a.timeout, client,
                                  lambda pid: (bar.set_postfix_str(pid), bar.update()),
-                                 resources, ablation=not a.no_ablation)
+                                 resources, ablation=_ablation(a))
     summary = {**_machine_summary(base_scene), "grid": grid, "points": points}
     summary = output.write_record(sweep_dir / "sweep.json", summary)
     results_csv.write(sweep_dir / "results.csv", summary["points"])
@@ -691,7 +691,12 @@ def _gt_set_arg(x):
                    help="other ground-truth (reference backend) settings")
 
 
-def _run_args(x, gt_target=None):
+def _ablation(a) -> int:
+    """The error split's references: their spp cap, 0 for none."""
+    return 0 if a.no_ablation else a.ablation_spp
+
+
+def _run_args(x, gt_target=None, ablation_spp=ABLATION_MAX_SPP):
     _scene_args(x, default="tire-spray")
     x.add_argument("--backend", action="append",
                    help="backend to run (repeatable; default: every available one)")
@@ -706,6 +711,8 @@ def _run_args(x, gt_target=None):
     x.add_argument("--no-gt", action="store_true", help="skip the ground truth")
     x.add_argument("--no-ablation", action="store_true", help="skip the error split's "
                    "references (two ablation GTs and gl-impostor at supersample 8)")
+    x.add_argument("--ablation-spp", type=POSITIVE_INT, default=ablation_spp,
+                   help="the ablation GTs' samples per pixel: the GT's, at most this")
     _output_args(x)
     x.add_argument("--timeout", type=SECONDS, default=TIMEOUT_S,
                    help="seconds per backend render before it counts as failed")
@@ -731,12 +738,13 @@ def _add_render(sub):
 
 
 def _add_runs(sub):
-    for cmd, helptext, target in (
-            ("run", "one scene: the backends, the ground truth, a report", None),
+    for cmd, helptext, target, ablation_spp in (
+            ("run", "one scene: the backends, the ground truth, a report", None,
+             ABLATION_MAX_SPP),
             ("demo", "the main job: 'run' on the default scene (tire-spray), its ground truth "
-             "rendered until it converges", CONVERGE["target"])):
+             "rendered until it converges", CONVERGE["target"], DEMO_ABLATION_SPP)):
         m = sub.add_parser(cmd, help=helptext)
-        _run_args(m, target)
+        _run_args(m, target, ablation_spp)
         m.set_defaults(fn=cmd_run)
     sw = sub.add_parser("sweep", help="the cartesian product of --grid values, resumable")
     _run_args(sw)

@@ -26,6 +26,8 @@ SHARD_TIMEOUT_S = 3600    # one batch of shards that takes longer counts as fail
 # the converging GT's defaults (the CLI's --target / --gt-target ... read them from here)
 DEFAULTS = {"target": 0.98, "shard_spp": 16, "max_spp": 4096, "time_budget_s": 3600.0,
             "estimator": "mean"}
+ABLATION_MAX_SPP = 4096  # the error split's reference GTs: the GT's spp, at most this
+DEMO_ABLATION_SPP = 256  # ... in the demo (3 minutes on 2 cores)
 
 
 def shard_job(scene_spec: dict, gt: dict, seed: int, spp: int, out_root: Path,

@@ -14,17 +14,29 @@ from pathlib import Path
 from backends.base import reference_name
 from scenes import InputError, io as scene_io
 from harness.gt import reference as gtref
+from harness.gt.converge import ABLATION_MAX_SPP
 from harness.gt.reference import CONVERGE_KEYS
 from harness.jobs import isolate, output
 from harness.run import evaluate
 from harness.run.sweeps import point_id
 
 
-def config_id(scene_id: str, settings: dict, gt: dict | None, ablation: bool = True) -> str:
+NULL_MAX_SPP = 64        # no droplets: only texture edges are noisy (but a spp costs as much)
+
+
+def ablation_key(ablation: int, gt) -> dict:
+    """How the error split's references enter a config id (the cap only where it is not the
+    default, so the ids of earlier folders stay)."""
+    return {"ablation": bool(ablation and gt),
+            **({"ablation_max_spp": ablation} if ablation not in (0, ABLATION_MAX_SPP) else {})}
+
+
+def config_id(scene_id: str, settings: dict, gt: dict | None,
+              ablation: int = ABLATION_MAX_SPP) -> str:
     """What a point's results depend on (beyond the code): the scene, each backend's
     effective settings, the ground-truth request. Two runs of one folder must agree on it."""
     blob = json.dumps({"scene": scene_id, "settings": settings, "gt": gt,
-                       "ablation": bool(ablation and gt)}, sort_keys=True, default=str)
+                       **ablation_key(ablation, gt)}, sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
@@ -64,13 +76,12 @@ def scene_ref(point_dir: Path, scene) -> dict:
     return {"scene": str((Path(point_dir) / scene_io.FROZEN).resolve()), "scene_id": scene.id}
 
 
-NULL_MAX_SPP = 64        # no droplets: only texture edges are noisy (but a spp costs as much)
-ABLATION_MAX_SPP = 4096
 HI_SUPERSAMPLE = 8       # the error split's "correct coverage" GL render (gl-impostor)
 
-def reference_jobs(gt: dict, conv: dict | None, settings: dict, ablation: bool) -> dict:
+def reference_jobs(gt: dict, conv: dict | None, settings: dict, ablation: int) -> dict:
     """The extra renders a point is scored with: the null image (no droplets), and for the
-    error split the two ablation GTs and gl-impostor at high supersampling.
+    error split (ablation: their spp cap, 0 = none) the two ablation GTs and gl-impostor at
+    high supersampling.
     name -> (backend, settings, folder, extra job keys). They use seed 0 like the reference
     (common random numbers: where a scene part is the same, so is its noise)."""
     base = {k: v for k, v in gt.items() if k not in (*CONVERGE_KEYS, "seeds")}
@@ -79,7 +90,7 @@ def reference_jobs(gt: dict, conv: dict | None, settings: dict, ablation: bool) 
                           "coverage_spp": 0}, "gt-null", {"droplets": "none"})}
     if ablation:
         for ab in ("envonly", "isolated"):
-            jobs[ab] = (reference_name(), {**base, "spp": min(spp, ABLATION_MAX_SPP), "seed": 0,
+            jobs[ab] = (reference_name(), {**base, "spp": min(spp, ablation), "seed": 0,
                              "coverage_spp": 0, "ablation": ab}, f"gt-{ab}", {})
         if "gl-impostor" in settings:
             jobs["hi"] = ("gl-impostor", {**settings["gl-impostor"],
@@ -113,7 +124,7 @@ def _seeds(ref: dict, st: dict, seeds: list, point_dir: Path, timeout_s, progres
 
 def run_point(ref: dict, settings: dict, point_dir: Path, gt: dict | None,
               timeout_s: float = isolate.TIMEOUT_S, progress=None, client=None, config=None,
-              old: dict | None = None, ablation: bool = True, borrowed=()) -> dict:
+              old: dict | None = None, ablation: int = ABLATION_MAX_SPP, borrowed=()) -> dict:
     """ref: the frozen scene (scene_ref); settings: backend -> settings dict;
     gt: None, {'spp': .., 'seeds': [0, 1], ...} (fixed spp, two seeds) or {'target': ..,
     'estimator': .., 'shard_spp': .., 'max_spp': .., 'time_budget_s': .., ...} (converging,
@@ -215,7 +226,7 @@ def _link_or_copy(src, dst):
         shutil.copy2(src, dst)
 
 def run_points(plan, sweep_dir: Path, gt, timeout_s, client=None, done=None,
-               resources=None, ablation=True) -> list[dict]:
+               resources=None, ablation=ABLATION_MAX_SPP) -> list[dict]:
     """plan: (values, point_dir, scene ref, settings, config, old record, shared) per point
     (claim; shared: shared_renders). Points run one after another here, or as tasks on a
     dask `client` (a lost worker's point is retried; a finished point is kept by its

@@ -59,9 +59,11 @@ def sweep_points(grid: dict):
         yield dict(zip(keys, combo))
 
 
-def sweep_name(scene, grid: dict, backends, sets: dict, gt, ablation=True) -> str:
+def sweep_name(scene, grid: dict, backends, sets: dict, gt, ablation: int) -> str:
     """From the base scene's id (so --particles/--seed/--resolution count), the grid (key
     order does not), the backends, their settings and the GT request."""
+    from harness.run.points import ablation_key          # points imports this module
+    key = ablation_key(ablation, gt)
     blob = json.dumps([scene.id, sorted(grid.items()), sorted(backends), sorted(sets.items()),
-                       gt, bool(ablation and gt)], default=str)
+                       gt, key.pop("ablation"), *key.values()], default=str)
     return f"sweep-{folders.slug(scene.name)}-{hashlib.sha1(blob.encode()).hexdigest()[:8]}"
