@@ -18,17 +18,10 @@ from harness.gt.converge import ABLATION_MAX_SPP
 from harness.gt.reference import CONVERGE_KEYS
 from harness.jobs import isolate, output
 from harness.run import evaluate
-from harness.run.sweeps import point_id
+from harness.run.sweeps import ablation_key, point_id
 
 
 NULL_MAX_SPP = 64        # no droplets: only texture edges are noisy (but a spp costs as much)
-
-
-def ablation_key(ablation: int, gt) -> dict:
-    """How the error split's references enter a config id (the cap only where it is not the
-    default, so the ids of earlier folders stay)."""
-    return {"ablation": bool(ablation and gt),
-            **({"ablation_max_spp": ablation} if ablation not in (0, ABLATION_MAX_SPP) else {})}
 
 
 def config_id(scene_id: str, settings: dict, gt: dict | None,

@@ -7,6 +7,7 @@ import json
 
 from scenes import InputError
 from scenes.model import MAX_DROPLETS, check_int
+from harness.gt.converge import ABLATION_MAX_SPP
 from harness.run import folders
 
 SCENE_KEYS = ("particles", "seed", "resolution")     # grid keys that change the scene itself
@@ -59,10 +60,16 @@ def sweep_points(grid: dict):
         yield dict(zip(keys, combo))
 
 
+def ablation_key(ablation: int, gt) -> dict:
+    """How the error split's references (their spp cap, 0 = none) enter a config id or a
+    sweep's name: the cap only where it is not the default, so earlier names stay."""
+    return {"ablation": bool(ablation and gt),
+            **({"ablation_max_spp": ablation} if ablation not in (0, ABLATION_MAX_SPP) else {})}
+
+
 def sweep_name(scene, grid: dict, backends, sets: dict, gt, ablation: int) -> str:
     """From the base scene's id (so --particles/--seed/--resolution count), the grid (key
     order does not), the backends, their settings and the GT request."""
-    from harness.run.points import ablation_key          # points imports this module
     key = ablation_key(ablation, gt)
     blob = json.dumps([scene.id, sorted(grid.items()), sorted(backends), sorted(sets.items()),
                        gt, key.pop("ablation"), *key.values()], default=str)
