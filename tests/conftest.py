@@ -5,6 +5,9 @@ import pytest
 
 # marker -> the backend whose probe decides whether tests with that marker can run here
 NEEDS = {"gl": "gl-tess", "mitsuba": "mitsuba", "vtk": "vtk-sphere"}
+# for tests of plumbing, not of the sun's light: a GT's orders table of 2^16 rays (0.5 s)
+# instead of 2^21 (19 s on 2 cores), each new material or sun being a new table
+SMALL_SUN_TABLE = ("--gt-set", "sun_rays=65536")
 
 
 @pytest.hookimpl(trylast=True)          # after -k/-m deselection: probe only what will run

@@ -18,6 +18,8 @@ from tests.conftest import frozen, run_cli
 
 pytestmark = [pytest.mark.gl, pytest.mark.mitsuba]
 SPP = "128"
+# shard settings; the orders table of 2^16 rays: these tests compare GT noise, not its light
+SHARD = {"max_depth": 16, "sun_rays": 1 << 16}
 
 
 def _run(tmp_path, particles, res="320x180", name="r", *extra, scene="tire-spray"):
@@ -97,7 +99,7 @@ def test_floor_predicts_the_score_against_a_much_longer_reference(tmp_path):
     """A 64-spp GT (8 shards) of one large droplet: its predicted floor against the score it
     gets against a 1024-spp reference of the same scene (the half-vs-half floor is far off)."""
     ref = frozen(tmp_path / "scene", "hard-cases:close-corner", None, 0, (64, 36))
-    jobs = [cv.shard_job(ref, {"max_depth": 16}, 1000 + i, 8, tmp_path / "s",
+    jobs = [cv.shard_job(ref, SHARD, 1000 + i, 8, tmp_path / "s",
                          coverage=i == 0) for i in range(136)]
     dirs = cv.run_shards(jobs)
     shards = cv.load(dirs)
@@ -119,7 +121,7 @@ def test_floor_predicts_tire_spray_without_the_sun(tmp_path):
     s = io.scene_from_arg("tire-spray", 1000, 0, (160, 90))
     s = dc.replace(s, sun=dc.replace(s.sun, irradiance=(0.0, 0.0, 0.0)))
     ref = {"scene": str(io.freeze(s, tmp_path / "scene")), "scene_id": s.id}
-    dirs = cv.run_shards([cv.shard_job(ref, {"max_depth": 16}, 1000 + i, 16, tmp_path / "s",
+    dirs = cv.run_shards([cv.shard_job(ref, SHARD, 1000 + i, 16, tmp_path / "s",
                                        coverage=i == 0) for i in range(72)])
     shards = cv.load(dirs)
     cov = np.load(Path(dirs[0]) / "coverage.npy")
@@ -130,7 +132,7 @@ def test_floor_predicts_tire_spray_without_the_sun(tmp_path):
 
 
 def _shards(tmp_path, ref, ablation, sub, n=6, spp=16):
-    dirs = cv.run_shards([cv.shard_job(ref, {"max_depth": 16, "ablation": ablation},
+    dirs = cv.run_shards([cv.shard_job(ref, {**SHARD, "ablation": ablation},
                                        2000 + i, spp, tmp_path / sub, coverage=i == 0)
                           for i in range(n)])
     return cv.mean_and_variance(cv.load(dirs))
@@ -150,7 +152,7 @@ def test_ablation_gts_equal_the_full_one_where_nothing_is_removed(tmp_path):
     # of the red body refract it in the full GT, the sky in envonly (droplet-region mean,
     # per shard, against 4 standard errors)
     spray = frozen(tmp_path / "spray", "tire-spray", 2000, 0, (96, 54))
-    full, env = (cv.load(cv.run_shards([cv.shard_job(spray, {"max_depth": 16, "ablation": a},
+    full, env = (cv.load(cv.run_shards([cv.shard_job(spray, {**SHARD, "ablation": a},
                                                      2000 + i, 16, tmp_path / f"s-{a}",
                                                      coverage=i == 0) for i in range(6)]))
                  for a in ("none", "envonly"))

@@ -9,7 +9,7 @@ import pytest
 
 from harness.gt import converge as cv
 from harness.gt import floor as floormod
-from tests.conftest import frozen, run_cli
+from tests.conftest import SMALL_SUN_TABLE, frozen, run_cli
 
 pytestmark = pytest.mark.mitsuba
 GT = {"max_depth": 16}
@@ -192,7 +192,7 @@ def test_dropletpath_agrees_with_volpath_in_distribution(tmp_path):
 def test_knobs_measure_variance_and_mismatch(tmp_path):
     p = run_cli("knobs", "hard-cases:grazing-sun", "--particles", "6", "--resolution", "48x27",
                 "--sun", "0.5,2", "--roughness", "0.02,0.3", "--shards", "6", "--shard-spp",
-                "4", "--results", tmp_path, "--name", "k")
+                "4", *SMALL_SUN_TABLE, "--results", tmp_path, "--name", "k")
     assert p.returncode == 0, p.stderr
     d = tmp_path / "k"
     rows = json.loads((d / "knobs.json").read_text())["rows"]

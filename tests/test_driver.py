@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from harness.jobs import output
-from tests.conftest import run_cli
+from tests.conftest import SMALL_SUN_TABLE, run_cli
 
 TINY = ["--particles", "300", "--resolution", "96x54"]
 
@@ -67,7 +67,7 @@ def check_report(path: Path, base: Path, expect_images=True):
 @pytest.mark.mitsuba
 def test_run_writes_results_and_a_readable_report(tmp_path):
     p = run_cli("run", "hard-cases:grazing-sun", *TINY, "--gt-spp", "8", "--no-ablation",
-                "--results", tmp_path, "--name", "r1", "--set", "lod_px=1")
+                *SMALL_SUN_TABLE, "--results", tmp_path, "--name", "r1", "--set", "lod_px=1")
     assert p.returncode == 0, p.stderr
     d = tmp_path / "r1"
     summary = json.loads((d / "summary.json").read_text())

@@ -138,7 +138,7 @@ def test_names_stay_inside_results(tmp_path):
 def _mitsuba_render(out, spp=2):
     p = run_cli("render", "hard-cases:ior-low", "--particles", "3", "--resolution", "32x18",
                 "--backend", "mitsuba", "--set", f"spp={spp}", "--set", "coverage_spp=1",
-                "--out", out)
+                "--set", "sun_rays=65536", "--out", out)
     assert p.returncode == 0, p.stderr
     return json.loads((out / "run.json").read_text()), p.stderr
 

@@ -9,7 +9,7 @@ import tomli_w
 
 from scenes import Box, Camera, Cylinder, Droplets, Plane, Scene, Sun, io
 from scenes.model import Checker
-from tests.conftest import run_cli
+from tests.conftest import SMALL_SUN_TABLE, run_cli
 
 FAST = ["--set", "warmup=0", "--set", "frames=1"]
 
@@ -145,7 +145,7 @@ def test_every_field_changes_the_render(field, base_file, base_render, tmp_path)
 @pytest.mark.mitsuba
 def test_sun_disk_radius_changes_the_ground_truth(base_file, tmp_path):
     f = _edited(base_file, tmp_path, _set("sun.angular_radius_deg", 3.0))
-    spp = ["--set", "spp=4", "--set", "coverage_spp=1"]
+    spp = ["--set", "spp=4", "--set", "coverage_spp=1", "--set", "sun_rays=65536"]
     a, _ = _render(base_file, tmp_path / "a", "mitsuba", *spp)
     b, rec = _render(f, tmp_path / "b", "mitsuba", *spp)
     assert rec["scene"]["id"] == io.load(f).id and not np.array_equal(a, b)
@@ -163,7 +163,8 @@ def test_run_sweep_and_gt_render_the_edited_file(base_file, base_render, tmp_pat
     assert not np.array_equal(ref, base_render[0])
 
     p = run_cli("run", f, "--backend", "gl-impostor", *FAST, "--gt-spp", "2", "--gt-set",
-                "coverage_spp=1", "--no-ablation", "--results", tmp_path, "--name", "run")
+                "coverage_spp=1", *SMALL_SUN_TABLE, "--no-ablation", "--results", tmp_path,
+                "--name", "run")
     assert p.returncode == 0, p.stderr
     s = json.loads((tmp_path / "run" / "summary.json").read_text())
     e = s["point"]["entries"]["gl-impostor"]
@@ -182,7 +183,8 @@ def test_run_sweep_and_gt_render_the_edited_file(base_file, base_render, tmp_pat
         assert np.array_equal(np.load(d / "gl-impostor" / "image.npy"), ref)
 
     p = run_cli("gt", f, "--target", "0.5", "--shard-spp", "2", "--max-spp", "8",
-                "--gt-set", "coverage_spp=1", "--results", tmp_path, "--name", "gt")
+                "--gt-set", "coverage_spp=1", *SMALL_SUN_TABLE, "--results", tmp_path,
+                "--name", "gt")
     assert p.returncode in (0, 1), p.stderr
     conv = json.loads((tmp_path / "gt" / "convergence.json").read_text())
     assert conv["scene"] == want_id
