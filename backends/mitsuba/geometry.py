@@ -60,23 +60,28 @@ def droplet_levels(scene: Scene, tol_px: float, max_level: int = 6) -> np.ndarra
     return np.where(ok.any(axis=1), ok.argmax(axis=1), max_level)
 
 
+def level_groups(levels: np.ndarray) -> list:
+    """(level, droplet indices) in the order the merged mesh lays droplets out, level by level
+    (droplet_mesh; sun_nee.droplet_lookups reads a face's droplet back from it)."""
+    return [(int(lv), np.flatnonzero(levels == lv)) for lv in np.unique(levels)]
+
+
 def droplet_mesh(scene: Scene, tol_px: float):
     """One merged mesh: positions, analytic normals (float32), faces (uint32), level counts."""
     levels = droplet_levels(scene, tol_px)
     C = scene.droplets.centers.astype(np.float32)
     R = scene.droplets.radii.astype(np.float32)
     pos, nrm, fac, base, hist = [], [], [], 0, {}
-    for lv in np.unique(levels):
-        idx = np.flatnonzero(levels == lv)
-        vt, ft, _ = icosphere(int(lv))
+    for lv, idx in level_groups(levels):
+        vt, ft, _ = icosphere(lv)
         vt32 = vt.astype(np.float32)
-        p = C[idx, None, :] + (R[idx] * np.float32(mean_scale(int(lv))))[:, None, None] * vt32
+        p = C[idx, None, :] + (R[idx] * np.float32(mean_scale(lv)))[:, None, None] * vt32
         pos.append(p.reshape(-1, 3))
         nrm.append(np.broadcast_to(vt32, p.shape).reshape(-1, 3))
         offs = base + np.arange(len(idx), dtype=np.int64)[:, None, None] * len(vt)
         fac.append((ft[None] + offs).reshape(-1, 3))
         base += len(idx) * len(vt)
-        hist[int(lv)] = int(len(idx))
+        hist[lv] = int(len(idx))
     if not pos:
         return None
     return (np.concatenate(pos), np.concatenate(nrm), np.concatenate(fac).astype(np.uint32),

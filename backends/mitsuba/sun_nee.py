@@ -516,11 +516,10 @@ def droplet_lookups(mi_scenes, scene, levels) -> tuple:
         table[k] = v
     if levels is None:
         return table, np.arange(scene.count), [(0, 1 << 30, 0)]
-    from .geometry import icosphere
+    from .geometry import icosphere, level_groups
     order, groups, face0 = [], [], 0
-    for lv in np.unique(levels):
-        idx = np.flatnonzero(levels == lv)
-        faces = len(icosphere(int(lv))[1])
+    for lv, idx in level_groups(levels):
+        faces = len(icosphere(lv)[1])
         groups.append((face0, faces, sum(map(len, order))))
         order.append(idx)
         face0 += faces * len(idx)
