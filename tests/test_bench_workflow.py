@@ -11,25 +11,35 @@ pytestmark = pytest.mark.gl
 SELECT = "(test_gl and tess and spray and 1e4 and cascade) or test_control"
 
 
+KW = dict(threshold=0.2, alpha=0.01, rounds=7, warmup=1, select=SELECT)
+# threshold 20 %: switching the cascade off costs about 2x on tire spray 10^4 with 4 layers
+# (see the culling table)
+
+
 @pytest.mark.serial        # baseline and compare back to back: a quiet machine, as documented
-def test_seeded_regression_caught_same_code_not(tmp_path):
-    # threshold 20 %: two runs of the same code differ by a few percent here; switching the
-    # cascade off costs about 2x on tire spray 10^4 with 4 layers (see the culling table)
-    kw = dict(threshold=0.2, alpha=0.01, rounds=7, warmup=1, select=SELECT, root=tmp_path)
-    s0, st0 = bench.bench(save_baseline=True, **kw)
+def test_a_seeded_regression_is_caught_against_the_baseline(tmp_path):
+    s0, st0 = bench.bench(save_baseline=True, root=tmp_path, **KW)
     assert st0 == 0 and (tmp_path / s0["device_id"] / "baseline.json").exists()
-    s1, st1 = bench.bench(do_compare=True, **kw)
-    names = [r["name"] for r in s1["rows"]]
-    assert len(names) == 1 and "cascade" in names[0]
-    assert st1 == 0, s1["rows"]
     s2, st2 = bench.bench(do_compare=True, env_extra={"DROPBENCH_SEED_REGRESSION": "no-culling"},
-                          **kw)
+                          root=tmp_path, **KW)
+    names = [r["name"] for r in s2["rows"]]
+    assert len(names) == 1 and "cascade" in names[0]
     assert st2 == 1 and s2["rows"][0]["verdict"] == "REGRESSION", s2["rows"]
     assert s2["rows"][0]["ratio"] > 1.2 and s2["rows"][0]["p"] < 0.01
     with open(s2["run"]) as f:
         run = json.load(f)
     extra = [b for b in run["benchmarks"] if "cascade" in b["name"]][0]["extra_info"]
     assert extra["device"] and extra["droplets"] == 10_000 and extra["primitives"] > 0
+
+
+@pytest.mark.slow          # a timing statement about the machine, not the code: on a shared CI
+@pytest.mark.serial        # host one back-to-back run of unchanged code came out 1.6x slower
+def test_same_code_back_to_back_is_not_flagged(tmp_path):
+    """The baseline workflow's false positive on a quiet machine (the interleaved gate,
+    `--against`, is the one for shared machines; its error rates are measured below)."""
+    s0, st0 = bench.bench(save_baseline=True, root=tmp_path, **KW)
+    s1, st1 = bench.bench(do_compare=True, root=tmp_path, **KW)
+    assert st0 == 0 and st1 == 0, s1["rows"]
 
 
 def test_refuses_another_devices_baseline(tmp_path):
