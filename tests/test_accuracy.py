@@ -14,7 +14,7 @@ from harness.score import droplet_metrics as dm
 from harness.gt import floor as floormod
 from harness.gt import reference as gtref
 from scenes import Droplets, io
-from tests.conftest import frozen, run_cli
+from tests.conftest import SMALL_SUN_TABLE, frozen, run_cli
 
 pytestmark = [pytest.mark.gl, pytest.mark.mitsuba]
 SPP = "128"
@@ -25,7 +25,7 @@ SHARD = {"max_depth": 16, "sun_rays": 1 << 16}
 def _run(tmp_path, particles, res="320x180", name="r", *extra, scene="tire-spray"):
     p = run_cli("run", scene, "--particles", particles, "--resolution", res,
                 "--backend", "gl-impostor", "--set", "frames=1", "--gt-spp", SPP,
-                "--results", tmp_path, "--name", name, *extra)
+                *SMALL_SUN_TABLE, "--results", tmp_path, "--name", name, *extra)
     assert p.returncode == 0, p.stderr
     return tmp_path / name
 
@@ -54,7 +54,8 @@ def _render_gl_null(run, tmp_path):
 def _render_seed(run, tmp_path, seed):
     out = tmp_path / f"seed{seed}"
     p = run_cli("render", run / "scene.toml", "--backend", "mitsuba", "--set", f"spp={SPP}",
-                "--set", f"seed={seed}", "--set", "coverage_spp=0", "--out", out)
+                "--set", f"seed={seed}", "--set", "coverage_spp=0", "--set", "sun_rays=65536",
+                "--out", out)
     assert p.returncode == 0, p.stderr
     return np.load(out / "image.npy")
 
@@ -165,7 +166,8 @@ def test_ablation_gts_equal_the_full_one_where_nothing_is_removed(tmp_path):
 def test_the_error_split_sums_to_the_total_and_is_in_the_report(tmp_path):
     p = run_cli("run", "tire-spray", "--particles", "500", "--resolution", "96x54",
                 "--backend", "gl-tess", "--backend", "gl-impostor",      # the split's two
-                "--set", "frames=1", "--gt-spp", "8", "--results", tmp_path, "--name", "s")
+                "--set", "frames=1", "--gt-spp", "8", *SMALL_SUN_TABLE, "--results", tmp_path,
+                "--name", "s")
     assert p.returncode == 0, p.stderr
     point = json.loads((tmp_path / "s" / "point.json").read_text())
     split = point["error_split"]

@@ -12,7 +12,7 @@ from harness.gt import floor as floormod
 from tests.conftest import SMALL_SUN_TABLE, frozen, run_cli
 
 pytestmark = pytest.mark.mitsuba
-GT = {"max_depth": 16}
+GT = {"max_depth": 16, "sun_rays": 1 << 16}   # shards' plumbing: SMALL_SUN_TABLE's table
 
 
 def grazing(folder):
@@ -126,7 +126,8 @@ def test_reseed_refuses_a_setting_that_changes_the_scene():
 @pytest.mark.gl
 def test_run_with_a_converging_gt_says_whether_it_converged(tmp_path):
     common = ("run", "hard-cases:grazing-sun", "--particles", "6", "--resolution", "48x27",
-              "--backend", "gl-tess", "--gt-spp", "4", "--no-ablation", "--results", tmp_path)
+              "--backend", "gl-tess", "--gt-spp", "4", "--no-ablation", *SMALL_SUN_TABLE,
+              "--results", tmp_path)
     p = run_cli(*common, "--name", "ok", "--gt-target", "0.9", "--gt-max-spp", "1024")
     assert p.returncode == 0, p.stderr
     pt = json.loads((tmp_path / "ok" / "summary.json").read_text())["point"]
@@ -218,8 +219,8 @@ def test_knobs_bad_list_is_one_line_exit_2(tmp_path):
 @pytest.mark.gl
 def test_knobs_without_a_droplet_region_say_so(tmp_path):
     p = run_cli("knobs", "hard-cases:subpixel-far", "--particles", "3", "--resolution", "48x27",
-                "--sun", "0.5", "--roughness", "0.02", "--shards", "6", "--shard-spp", "2",
-                "--results", tmp_path)
+                "--sun", "0.5", "--roughness", "0.02", "--shards", "6", "--shard-spp", "1",
+                *SMALL_SUN_TABLE, "--results", tmp_path)
     assert p.returncode == 2 and "no droplet region" in p.stderr and "Traceback" not in p.stderr
 
 

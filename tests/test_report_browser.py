@@ -13,7 +13,7 @@ import shutil
 import numpy as np
 import pytest
 
-from tests.conftest import run_cli
+from tests.conftest import SMALL_SUN_TABLE, run_cli
 
 TINY = ["--particles", "300", "--resolution", "96x54", "--gt-spp", "8"]
 CHROMIUM, DRIVER = "/usr/bin/chromium", "/usr/bin/chromedriver"
@@ -108,8 +108,10 @@ def _exercise(d, report, shots):
 @pytest.mark.gl
 @pytest.mark.mitsuba
 def test_the_demo_report_works_in_a_browser(tmp_path, browser):
-    # the demo's GT converges in shards: two of them are enough for its report
-    p = run_cli("demo", *TINY, "--gt-max-spp", "16", "--results", tmp_path, "--name", "demo")
+    # the demo's GT converges in shards: two of them are enough for its report, and its
+    # ablation GTs need no more samples than the GT (the demo's 256 are for the real scene)
+    p = run_cli("demo", *TINY, "--gt-max-spp", "16", "--ablation-spp", "16", *SMALL_SUN_TABLE,
+                "--results", tmp_path, "--name", "demo")
     assert p.returncode == 0, p.stderr
     html = (tmp_path / "demo" / "report.html").read_text()
     assert "data:image" not in html and 'src="report-images/' in html
@@ -132,8 +134,8 @@ def test_a_sweep_report_works_in_a_browser(tmp_path, browser):
     from selenium.webdriver.common.by import By
     p = run_cli("sweep", "tire-spray", *TINY, "--no-ablation", "--backend", "gl-tess",
                 "--backend", "gl-impostor", "--grid", "particles=150,300",
-                "--grid", "culling=none,cascade", "--images", "all", "--results", tmp_path,
-                "--name", "s")
+                "--grid", "culling=none,cascade", "--images", "all", *SMALL_SUN_TABLE,
+                "--results", tmp_path, "--name", "s")
     assert p.returncode == 0, p.stderr
     report = tmp_path / "s" / "report.html"
     for alt in ("speed vs error", "frame time vs droplets", "culling speed-up"):
