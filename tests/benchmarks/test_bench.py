@@ -81,7 +81,6 @@ def _bench(benchmark, backend, scene, settings):
 
 
 @pytest.mark.gl
-@pytest.mark.gl
 @pytest.mark.parametrize("culling", ["none", "cascade"])
 @pytest.mark.parametrize("size", SIZES)
 @pytest.mark.parametrize("scene_name", ["tire-spray", "cloud"])
@@ -142,11 +141,12 @@ def test_vtk_peer(benchmark, backend, size):
 
 
 @pytest.mark.mitsuba
-@pytest.mark.mitsuba
 @pytest.mark.parametrize("size", SIZES[:2])
 def test_mitsuba(benchmark, size):
     scene = generate("tire-spray", size, 0, resolution=(320, 180))
-    _bench(benchmark, "mitsuba", scene, {"spp": 4, "coverage_spp": 0})
+    # the orders table's size changes its preparation (19 s at the default 2^21 rays on 2
+    # cores), not the frame that is timed
+    _bench(benchmark, "mitsuba", scene, {"spp": 4, "coverage_spp": 0, "sun_rays": 1 << 16})
 
 
 def test_control(benchmark):
