@@ -17,7 +17,7 @@ import pytest
 
 from harness.run import folders
 from harness.jobs import cache as gt_cache
-from tests.conftest import run_cli
+from tests.conftest import SMALL_SUN_TABLE, run_cli
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ["--particles", "60", "--resolution", "48x27", "--set", "warmup=0", "--set", "frames=1"]
@@ -89,8 +89,8 @@ def test_a_crashed_gt_worker_fails_both_seeds_and_the_run_goes_on(tmp_path):
     """The GT's two seeds render in one worker: when it dies, both entries say why, the
     backends are still scored where they can be (not here: no reference), and a resume
     renders the GT again."""
-    args = ["run", "cloud", *TINY, *IMP, "--gt-spp", "2", "--no-ablation", "--results",
-            tmp_path, "--name", "r"]
+    args = ["run", "cloud", *TINY, *IMP, "--gt-spp", "2", "--no-ablation", *SMALL_SUN_TABLE,
+            "--results", tmp_path, "--name", "r"]
     env = dict(os.environ, DROPBENCH_FAULT="mitsuba:abort")
     p = subprocess.run([sys.executable, "-m", "harness.cli", *map(str, args)], env=env,
                        capture_output=True, text=True)
