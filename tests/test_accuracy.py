@@ -54,8 +54,8 @@ def _render_gl_null(run, tmp_path):
 def _render_seed(run, tmp_path, seed):
     out = tmp_path / f"seed{seed}"
     p = run_cli("render", run / "scene.toml", "--backend", "mitsuba", "--set", f"spp={SPP}",
-                "--set", f"seed={seed}", "--set", "coverage_spp=0", "--set", "sun_rays=65536",
-                "--out", out)
+                "--set", f"seed={seed}", "--set", "coverage_spp=0",
+                "--set", f"sun_rays={SHARD['sun_rays']}", "--out", out)
     assert p.returncode == 0, p.stderr
     return np.load(out / "image.npy")
 
