@@ -164,10 +164,10 @@ def test_ablation_gts_equal_the_full_one_where_nothing_is_removed(tmp_path):
 
 
 def test_the_error_split_sums_to_the_total_and_is_in_the_report(tmp_path):
-    p = run_cli("run", "tire-spray", "--particles", "500", "--resolution", "96x54",
-                "--backend", "gl-tess", "--backend", "gl-impostor",      # the split's two
-                "--set", "frames=1", "--gt-spp", "8", *SMALL_SUN_TABLE, "--results", tmp_path,
-                "--name", "s")
+    args = ("run", "tire-spray", "--particles", "500", "--resolution", "96x54",
+            "--backend", "gl-tess", "--backend", "gl-impostor",          # the split's two
+            "--set", "frames=1", "--gt-spp", "8", *SMALL_SUN_TABLE, "--results", tmp_path)
+    p = run_cli(*args, "--name", "s")
     assert p.returncode == 0, p.stderr
     point = json.loads((tmp_path / "s" / "point.json").read_text())
     split = point["error_split"]
@@ -181,6 +181,18 @@ def test_the_error_split_sums_to_the_total_and_is_in_the_report(tmp_path):
     html = (tmp_path / "s" / "report.html").read_text()
     assert "Error split" in html and 'alt="error split"' in html and "droplet score" in html
     assert "droplet score" in p.stdout
+    # GL that renders what an ablation GT removes: no split (its parts would be negative),
+    # no references rendered for it, and the report says why (the GT comes from the cache)
+    p = run_cli(*args, "--set", "gl-impostor.local_env=trace", "--set", "interdroplet=medium",
+                "--name", "modelled")
+    assert p.returncode == 0, p.stderr
+    split = json.loads((tmp_path / "modelled" / "point.json").read_text())["error_split"]
+    assert set(split) == {"why_not"} and "local_env=trace, interdroplet=medium" in \
+        split["why_not"], split
+    assert not any((tmp_path / "modelled" / d).exists()
+                   for d in ("gt-envonly", "gt-isolated", "gl-impostor-ss8"))
+    html = (tmp_path / "modelled" / "report.html").read_text()
+    assert "No error split: gl-impostor renders what the ablation" in html
 
 
 def test_mom_far_from_the_mean_is_refused_as_the_reference():

@@ -211,8 +211,11 @@ def _split(points) -> dict | None:
         for name, parts in ((p.get("error_split") or {}).get("entries") or {}).items():
             bars.append((f"{name} @ {point_title(p)}" if len(points) > 1 else name, parts))
     if not bars:
-        return None
-    refs = next(p["error_split"]["references"] for p in points if p.get("error_split"))
+        why = [p["error_split"]["why_not"] for p in points
+               if (p.get("error_split") or {}).get("why_not")]
+        return {"why_not": why[0]} if why else None
+    refs = next(p["error_split"]["references"] for p in points
+                if (p.get("error_split") or {}).get("entries"))
     return {"chart": charts.error_split(bars), "parts": SPLIT_PARTS,
             "labels": charts.SPLIT_LABELS, "rows": [{"label": b, "parts": v} for b, v in bars],
             "references": ", ".join(f"{k}: {v}" for k, v in refs.items())}
@@ -354,7 +357,7 @@ def _render(title: str, summary: dict, points: list, pics: _Images, images: str,
     key = "score" if any(r.get("score") is not None for r in rows) else "ssim_d"
     unconv = sum(not (p.get("gt_status") or {}).get("converged", True) for p in points)
     scaling, split = charts.scaling(rows), _split(points)
-    if split:
+    if split and "chart" in split:
         split["chart"] = pics.src(split["chart"])
     n = len(points)
     ctx = {"title": title, "css": _asset("report.css"), "js": _asset("report.js"),

@@ -130,6 +130,14 @@ def score_image(point_dir: Path, point: dict, img) -> dict:
     return score_against(img, r, point.get("floor"), point.get("null"))[0]
 
 
+def split_blockers(impostor_settings: dict) -> list[str]:
+    """The gl-impostor settings that render what an ablation GT removes ('key=value'):
+    with any of them the error split does not apply, and its references are not rendered."""
+    return [f"{k}={impostor_settings[k]}" for k, off in (("local_env", "cubemap"),
+                                                        ("interdroplet", "none"))
+            if impostor_settings.get(k, off) != off]
+
+
 def error_split(point_dir, entries, refs, ref, cov, floor) -> dict | None:
     """1 - coverage-weighted droplet SSIM of each GL entry, split by what each ablation
     removes (telescoping, so the parts sum to the total):
@@ -139,9 +147,17 @@ def error_split(point_dir, entries, refs, ref, cov, floor) -> dict | None:
                         first droplet hit) instead of the full one
       droplet_droplet   against the `isolated` GT (droplets see only the sky) instead
       gt_noise          1 - the full GT's predicted floor
-      model_and_glints  what is left: the shading model, sun glints, the ablation GTs' noise."""
+      model_and_glints  what is left: the shading model, sun glints, the ablation GTs' noise.
+    The telescoping holds only while GL leaves out what the ablation GTs remove; where
+    gl-impostor renders the local scene or the light between droplets, the split is
+    {"why_not": ...} (a traced local scene scored 0.095 closer to the full GT than to the
+    `envonly` one at tire spray 10^3: a negative part)."""
     need = ("hi", "envonly", "isolated")
     imp = entries.get("gl-impostor")
+    modelled = split_blockers(imp["settings"]) if imp and imp["status"] == "ok" else []
+    if modelled:
+        return {"why_not": f"gl-impostor renders what the ablation references remove "
+                           f"({', '.join(modelled)}), so their differences are not its errors"}
     if cov is None or floor is None or floor.get(HEADLINE) is None or \
             not all(k in refs for k in need) or not imp or imp["status"] != "ok":
         return None

@@ -73,15 +73,15 @@ HI_SUPERSAMPLE = 8       # the error split's "correct coverage" GL render (gl-im
 
 def reference_jobs(gt: dict, conv: dict | None, settings: dict, ablation: int) -> dict:
     """The extra renders a point is scored with: the null image (no droplets), and for the
-    error split (ablation: their spp cap, 0 = none) the two ablation GTs and gl-impostor at
-    high supersampling.
+    error split (ablation: their spp cap, 0 = none; none where the split does not apply) the
+    two ablation GTs and gl-impostor at high supersampling.
     name -> (backend, settings, folder, extra job keys). They use seed 0 like the reference
     (common random numbers: where a scene part is the same, so is its noise)."""
     base = {k: v for k, v in gt.items() if k not in (*CONVERGE_KEYS, "seeds")}
     spp = conv["spp"] if conv is not None else gt["spp"]
     jobs = {"null": (reference_name(), {**base, "spp": min(spp, NULL_MAX_SPP), "seed": 0,
                           "coverage_spp": 0}, "gt-null", {"droplets": "none"})}
-    if ablation:
+    if ablation and not evaluate.split_blockers(settings.get("gl-impostor", {})):
         for ab in ("envonly", "isolated"):
             jobs[ab] = (reference_name(), {**base, "spp": min(spp, ablation), "seed": 0,
                              "coverage_spp": 0, "ablation": ab}, f"gt-{ab}", {})
