@@ -12,6 +12,7 @@ import pytest
 
 from scenes.model import Box, Camera, Checker, Droplets, Environment, Material, Scene, Sun
 from tests import sphere_optics as so
+from tests.conftest import SMALL_SUN_TABLE
 
 pytestmark = pytest.mark.mitsuba
 
@@ -278,7 +279,7 @@ def test_the_run_names_its_estimator_in_results_and_report(sun, words, tmp_path)
     the report's ground-truth paragraph say which estimator made the reference."""
     import csv
     args = ["--quiet", "run", "cloud", "--particles", "50", "--resolution", "32x18",
-            "--backend", "gl-impostor", "--gt-spp", "4", "--no-ablation",
+            "--backend", "gl-impostor", "--gt-spp", "4", "--no-ablation", *SMALL_SUN_TABLE,
             "--results", str(tmp_path), "--name", "r"]
     if sun == "pathtraced":
         args += ["--gt-set", "sun=pathtraced"]
