@@ -17,15 +17,23 @@ from scenes import InputError, Scene
 
 
 def cpu_model() -> str:
-    """The CPU's name: a CPU renderer's device (LLVM code and so its floats follow the CPU)."""
+    """The CPU's name and generation: a CPU renderer's device (LLVM code and so its floats
+    follow the CPU). A virtual machine may name it only "AMD EPYC" for Zen 1 and Zen 3 alike,
+    so the family and model numbers go with it."""
+    info = {}
     try:
         with open("/proc/cpuinfo") as f:
             for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
+                key, _, value = line.partition(":")
+                if not line.strip():
+                    break                                   # the first processor's block
+                info.setdefault(key.strip(), value.strip())
     except OSError:
         pass
-    return platform.processor() or platform.machine()
+    name = info.get("model name") or platform.processor() or platform.machine()
+    if "cpu family" in info and "model" in info:
+        name += f" (family {info['cpu family']} model {info['model']})"
+    return name
 
 
 @dataclass

@@ -87,15 +87,19 @@ def _scene(theta_deg, shadowed=False):
     """Two resolved droplets (radius 6 and 10 px) under a 2-degree sun at scattering angle theta
     toward the camera, black sky; `shadowed`: a black box between the sun and the small one
     (so no glint of the large one is seen through or in a shadowed droplet: those paths are
-    the path tracer's, heavy-tailed in both estimates)."""
+    the path tracer's, heavy-tailed in both estimates); `shadowed = "cut"`: instead a thin
+    black slab through the small one's centre, across the camera's axis (the droplet crosses
+    an occluder: the light whose path inside it meets the slab is gone)."""
     px = 0.5 * RES / math.tan(math.radians(FOV) / 2)
     r = np.array([6.0, 10.0]) * DIST / px
     c = np.array([[0.0, -12.0, 0.0], [0.0, 10.0, 0.0]]) * DIST / px   # apart across the sun
     th = math.radians(theta_deg)
     u = np.array([math.sin(th), 0.0, math.cos(th)])        # the light travels along u
     occ = ()
-    if shadowed:
-        black = Checker(a=(0.0, 0.0, 0.0), b=(0.0, 0.0, 0.0))
+    black = Checker(a=(0.0, 0.0, 0.0), b=(0.0, 0.0, 0.0))
+    if shadowed == "cut":
+        occ = (Box(center=tuple(c[0]), size=(2.4 * r[0], 2.4 * r[0], 0.1 * r[0]), texture=black),)
+    elif shadowed:
         centre = c[0] - u * 0.08
         occ = (Box(center=tuple(centre), size=(0.028, 0.028, 0.028), texture=black),)
     cam = Camera(position=(0.0, 0.0, DIST), target=(0.0, 0.0, 0.0), fov_y_deg=FOV,
@@ -131,7 +135,7 @@ def _nee_in_subprocess(theta, shadowed, fault):
     """sun = nee with a planted fault (DROPBENCH_SUN_FAULT) in a process of its own."""
     code = ("import json, sys; sys.path.insert(0, '.');"
             "from tests.test_sun_nee import _scene, _render, _droplet_light;"
-            f"s = _scene({theta}, {shadowed});"
+            f"s = _scene({theta}, {shadowed!r});"
             "print(json.dumps(_droplet_light(_render(s, sun='nee', spp=64, "
             "sun_polarisation='rgb'), s).tolist()))")
     env = {**os.environ, "DROPBENCH_SUN_FAULT": fault}
@@ -152,8 +156,8 @@ def _agrees(nee, runs):
 
 
 # scattering angles: p = 1 dominates at 40, p = 0 at 100, the primary bow at 142; the
-# shadowed droplet tests visibility toward the sun
-CASES = [(40.0, False), (100.0, True), (142.0, False)]
+# shadowed droplet tests visibility toward the sun, the cut one visibility inside it
+CASES = [(40.0, False), (100.0, True), (142.0, False), (60.0, "cut")]
 
 
 @pytest.fixture(scope="module")
@@ -172,7 +176,10 @@ def test_nee_agrees_with_brute_force_per_droplet(theta, shadowed, brute_force):
     nee = _droplet_light(_render(s, sun="nee", spp=64, sun_polarisation="rgb"), s)
     ok, mean = _agrees(nee, brute_force[theta])
     assert ok.all(), (nee, mean)
-    if shadowed:
+    if shadowed == "cut":                         # the slab does take most of its light
+        whole = _scene(theta)
+        assert mean[0] < 0.5 * _droplet_light(_render(whole, sun="nee", spp=16), whole)[0]
+    elif shadowed:
         assert mean[0] < 0.01 * mean[1]           # the box does shadow it
 
 
@@ -182,6 +189,32 @@ def test_nee_agrees_with_brute_force_per_droplet(theta, shadowed, brute_force):
 def test_a_planted_fault_fails_the_brute_force_check(fault, theta, shadowed, brute_force):
     ok, _ = _agrees(_nee_in_subprocess(theta, shadowed, fault), brute_force[theta])
     assert not ok.all()
+
+
+def test_droplets_of_ior_near_one_seen_against_the_sun_agree_with_brute_force():
+    """hard-cases:ior-low (ior 1.01): nearly transparent droplets, so a path through one sees
+    the sun through the next only within the sun's disc of straight ahead. Read in one
+    dimension, the far field's near field was 24 % too bright there (sun_nee.near_field).
+    The droplet region's light against brute force (4 x 1024 spp)."""
+    from backends.mitsuba.backend import MitsubaBackend
+    from scenes import io
+    scene = io.scene_from_arg("hard-cases:ior-low", None, 0, (64, 36))
+
+    def frames(n, **st):
+        b = MitsubaBackend()
+        b.prepare(scene, b.settings({"coverage_spp": 0, "geometry": "exact",
+                                     "sun_rays": 1 << 16, **st}))
+        try:
+            return [b.render().image for _ in range(n)], b.render_coverage(16)
+        finally:
+            b.close()
+    bf, cov = frames(4, sun="pathtraced", spp=1024)
+    (nee,), _ = frames(1, sun="nee", spp=256)
+    w = np.clip(cov, 0, 1)[..., None]
+    assert w.sum() > 50                                       # droplets cover pixels
+    light = lambda img: float((img * w).sum() / w.sum())      # noqa: E731
+    ok, mean = _agrees(np.array([light(nee)]), [[light(f)] for f in bf])
+    assert ok.all(), (light(nee), mean)
 
 
 LENS_PX = 15        # the lens droplet's radius in pixels

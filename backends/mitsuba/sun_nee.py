@@ -285,6 +285,8 @@ class Glints:
     radiance: np.ndarray     # (M, 3) added to the pixel the exit point falls in
     pixel: np.ndarray        # (M, 2) int (x, y)
     order: np.ndarray        # (M,)
+    radius: np.ndarray       # (M,) the droplet's
+    chord: np.ndarray        # (M,) the internal path's length, in radii
 
 
 def _frame(u, v):
@@ -333,7 +335,7 @@ def glints(scene, table: Table, offset_frac: np.ndarray) -> Glints:
     dist = np.linalg.norm(v, axis=1)
     theta, e_phi, e_perp = _frame(u, v / dist[:, None])
     kappa = R / dist
-    cols = {k: [] for k in ("exit", "entry", "ne", "nn", "off", "rad", "order")}
+    cols = {k: [] for k in ("exit", "entry", "ne", "nn", "off", "rad", "order", "r", "len")}
     for p in range(table.orders + 1):
         if fault == "order1" and p == 1:
             continue
@@ -350,9 +352,12 @@ def glints(scene, table: Table, offset_frac: np.ndarray) -> Glints:
             cols["off"].append(R[on] * offset_frac[on])
             cols["rad"].append(E * I[on, None] * np.exp(-chi * (R[on] * L[on])[:, None]))
             cols["order"].append(np.full(int(on.sum()), p))
+            cols["r"].append(R[on])
+            cols["len"].append(L[on])
     if not cols["exit"]:
         z = np.zeros((0, 3))
-        return Glints(z, z, z, z, np.zeros(0), z, np.zeros((0, 2), np.int64), np.zeros(0, int))
+        return Glints(z, z, z, z, np.zeros(0), z, np.zeros((0, 2), np.int64), np.zeros(0, int),
+                      np.zeros(0), np.zeros(0))
     g = {k: np.concatenate(v) for k, v in cols.items()}
     X = g["exit"]
     pix, view = cam.project(X), cam.to_view(X)
@@ -364,13 +369,15 @@ def glints(scene, table: Table, offset_frac: np.ndarray) -> Glints:
     keep = (pix[:, 2] > cam.near) & (pix[:, 2] < cam.far) & (pix[:, 0] >= 0) & \
         (pix[:, 0] < w) & (pix[:, 1] >= 0) & (pix[:, 1] < h)
     return Glints(X[keep], g["entry"][keep], g["ne"][keep], g["nn"][keep], g["off"][keep],
-                  rad[keep], np.floor(pix[keep, :2]).astype(np.int64), g["order"][keep])
+                  rad[keep], np.floor(pix[keep, :2]).astype(np.int64), g["order"][keep],
+                  g["r"][keep], g["len"][keep])
 
 
 def visible(mi, g: Glints, camera_pos, to_sun, camera_scene, sun_scene) -> np.ndarray:
-    """Whether each glint's exit point sees the camera (in the rendered scene) and its entry
-    point sees the sun (in `sun_scene`: the rendered one, the occluder-free one of the envonly
-    ablation, or None: nothing blocks the sun, the isolated ablation)."""
+    """Whether each glint's exit point sees the camera (in the rendered scene), its entry
+    point sees the sun and its path inside the droplet is clear (in `sun_scene`: the rendered
+    one, the occluder-free one of the envonly ablation, or None: nothing blocks the sun, the
+    isolated ablation)."""
     if os.environ.get(FAULT, "") == "visibility" or len(g.exit) == 0:
         return np.ones(len(g.exit), bool)
     o = g.exit + g.normal_exit * g.offset[:, None]
@@ -385,8 +392,61 @@ def visible(mi, g: Glints, camera_pos, to_sun, camera_scene, sun_scene) -> np.nd
         sd = np.broadcast_to(np.asarray(to_sun, np.float32), s.shape)
         lit = ~np.array(sun_scene.ray_test(mi.Ray3f(mi.Point3f(*s.T.astype(np.float32)),
                                                     mi.Vector3f(*sd.T))))
-        seen &= lit
+        seen &= lit & _chords_clear(mi, g, sun_scene)
     return seen
+
+
+def _chords_clear(mi, g: Glints, scene) -> np.ndarray:
+    """Whether the chords inside each glint's droplet meet nothing (an occluder the droplet
+    crosses, another droplet it overlaps): the table's light assumes a whole, free sphere.
+    Tested only for droplets whose sphere meets the bounding box of a shape that is not a
+    droplet; overlapping droplets elsewhere are not looked for."""
+    clear = np.ones(len(g.exit), bool)
+    boxes = [(np.array(sh.bbox().min), np.array(sh.bbox().max)) for sh in scene.shapes()
+             if not sh.id().startswith("droplet")]
+    C = g.entry - g.radius[:, None] * g.normal_entry
+    near = np.zeros(len(C), bool)
+    for lo, hi in boxes:
+        gap = np.maximum(np.maximum(lo - C, C - hi), 0)
+        near |= np.sum(gap * gap, 1) <= g.radius ** 2
+    idx = np.flatnonzero(near & (g.order >= 1))
+    if len(idx) == 0:
+        return clear
+    nn, ne, p = g.normal_entry[idx], g.normal_exit[idx], g.order[idx]
+    # the path's vertices on the sphere: p chords of equal central angle phi in the plane of
+    # its entry and exit normals, turning whichever way ends at the exit
+    phi = 2 * np.arcsin(np.clip(g.chord[idx] / p / 2, 0, 1))
+    w = ne - np.sum(ne * nn, 1, keepdims=True) * nn
+    wn = np.linalg.norm(w, axis=1, keepdims=True)
+    alt = np.cross(nn, np.where(np.abs(nn[:, :1]) < 0.9, [1.0, 0, 0], [0, 1.0, 0]))
+    w = np.where(wn > 1e-9, w / np.maximum(wn, 1e-12),
+                 alt / np.maximum(np.linalg.norm(alt, axis=1, keepdims=True), 1e-12))
+
+    def vertex(k, sign):
+        a = (k * phi)[:, None]
+        return np.cos(a) * nn + sign[:, None] * np.sin(a) * w
+    sign = np.where(np.linalg.norm(vertex(p, np.ones(len(p))) - ne, axis=1) <=
+                    np.linalg.norm(vertex(p, -np.ones(len(p))) - ne, axis=1), 1.0, -1.0)
+    # chord ends drawn in to within the rendered droplet (a convex icosphere's facets lie
+    # within its offset of the sphere), so a chord meets only what is inside the droplet
+    shrink = (1 - 2 * g.offset[idx] / g.radius[idx])[:, None]
+    Ci, Ri = C[idx], g.radius[idx][:, None]
+    hit = np.zeros(len(idx), bool)
+    for k in range(int(p.max())):
+        on = k < p
+        a = Ci + Ri * shrink * vertex(k, sign)
+        b = Ci + Ri * shrink * vertex(k + 1, sign)
+        d = b - a
+        ln = np.linalg.norm(d, axis=1)
+        ok = on & (ln > 0)
+        if not ok.any():
+            continue
+        ray = mi.Ray3f(mi.Point3f(*a[ok].T.astype(np.float32)),
+                       mi.Vector3f(*(d[ok] / ln[ok, None]).T.astype(np.float32)))
+        ray.maxt = mi.Float(ln[ok].astype(np.float32))
+        hit[np.flatnonzero(ok)] |= np.array(scene.ray_test(ray))
+    clear[idx] = ~hit
+    return clear
 
 
 def splat(g: Glints, keep: np.ndarray, resolution) -> np.ndarray:
@@ -399,6 +459,42 @@ def splat(g: Glints, keep: np.ndarray, resolution) -> np.ndarray:
 
 
 KAPPAS = 48                 # the far field's near-field axis: kappa = r / distance, squared-spaced
+TRUST = 0.1                 # where the one-dimensional near field is this far off, the disc's
+CHORD_SAMPLES = 8           # points across the disc per exit-location bin, for the disc's
+
+
+def near_field(table: Table, kappas: np.ndarray) -> np.ndarray:
+    """(P + 1, 2, KAPPAS, BINS): each order's intensity toward a point that sees the droplet
+    at scattering angle theta from 1/kappa radii, summed over where on the disc it leaves.
+
+    One-dimensional: each exit location's offset x along e_theta moves the angle it is seen
+    at by -kappa x. The offset y across e_theta moves it too, at second order except near the
+    forward and backward directions, where a peaked phase function (a droplet of ior near 1
+    seen against the sun) averages very differently over the disc: read in one dimension,
+    hard-cases:ior-low was 24 % too bright. Where the two differ by more than TRUST (summed
+    over the orders, over a few bins), the disc's is used: exit points spread evenly across
+    its chord at x, a point's angle near the nearer pole its polar distance
+    sqrt(rho_x^2 + (kappa y)^2)."""
+    theta = (np.arange(BINS) + 0.5) / BINS * math.pi
+    fwd = theta < math.pi / 2
+    y = (np.arange(CHORD_SAMPLES) + 0.5) / CHORD_SAMPLES * 2 - 1
+    shape = table.intensity.shape[:2] + (len(kappas), BINS)
+    one_d, two_d = np.zeros(shape), np.zeros(shape)
+    for k, kappa in enumerate(kappas):
+        for j in range(SPREAD):
+            x = X_SPREAD[j]
+            row = table.intensity[:, :, j]
+            one_d[:, :, k] += _interp(row, theta - kappa * x)
+            rho = np.where(fwd, theta - kappa * x, math.pi - theta + kappa * x)
+            seen = np.sqrt(rho[None] ** 2 + (kappa * math.sqrt(max(1 - x * x, 0.0)) *
+                                             y[:, None]) ** 2)
+            two_d[:, :, k] += _interp(row, np.where(fwd[None], seen, math.pi - seen)).mean(-2)
+    from scipy.ndimage import uniform_filter1d
+    a, b = one_d.sum(axis=(0, 1)), two_d.sum(axis=(0, 1))
+    diff = uniform_filter1d(np.abs(b - a), SMOOTH_BINS, axis=-1, mode="nearest")
+    ref = uniform_filter1d(b, SMOOTH_BINS, axis=-1, mode="nearest")
+    off = diff > TRUST * np.maximum(ref, 1e-6 * max(float(a.max()), 1e-30))
+    return np.where(off, two_d, one_d)
 
 
 class FarField:
@@ -420,11 +516,7 @@ class FarField:
         self.mi, self.dr = mi, dr
         fault = os.environ.get(FAULT, "")
         kap = (np.arange(KAPPAS) / (KAPPAS - 1)) ** 2 * (fault != "nearfield")
-        theta = (np.arange(BINS) + 0.5) / BINS * math.pi
-        near = np.zeros((table.orders + 1, 2, KAPPAS, BINS))
-        for k, kappa in enumerate(kap):
-            near[:, :, k] = sum(_interp(table.intensity[:, :, j], theta - kappa * X_SPREAD[j])
-                                for j in range(SPREAD))
+        near = near_field(table, kap)
         if fault == "order1":
             near[1] = 0
         chi = np.asarray(scene.material.absorption, np.float64)
