@@ -536,7 +536,10 @@ def cmd_gt(a):
                                                        "coverage", "mask")}
     summary.update(scene=scene.id, mom_bias=gtref.mom_bias(r))
     output.write_json(out / "convergence.json", summary)
-    state = "converged" if r["converged"] else "NOT converged (budget ran out)"
+    state = ("converged" if r["converged"] else
+             f"NOT converged (--max-spp {a.max_spp} reached)"
+             if r["spp"] + a.shard_spp > a.max_spp else
+             f"NOT converged (--time-budget {a.time_budget:g} s ran out)")
     fl = r["floor"] or {}
     floor = (f"droplet-region noise floor {_num(fl['ssim_droplets'])}"
              if fl.get("ssim_droplets") is not None else

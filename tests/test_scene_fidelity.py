@@ -186,6 +186,8 @@ def test_run_sweep_and_gt_render_the_edited_file(base_file, base_render, tmp_pat
                 "--gt-set", "coverage_spp=1", *SMALL_SUN_TABLE, "--results", tmp_path,
                 "--name", "gt")
     assert p.returncode in (0, 1), p.stderr
+    # not converged at the cap: it names the cap, not a time budget that did not run out
+    assert p.returncode == 0 or "NOT converged (--max-spp 8 reached)" in p.stdout, p.stdout
     conv = json.loads((tmp_path / "gt" / "convergence.json").read_text())
     assert conv["scene"] == want_id
     shard = json.loads((tmp_path / "gt" / "shards" / "shard-1000" / "run.json").read_text())
