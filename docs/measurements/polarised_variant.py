@@ -30,7 +30,7 @@ def trace(mi, n, seed=0):
         "type": "dielectric", "int_ior": IOR, "ext_ior": 1.0}}})
     bsdf = scene.shapes()[0].bsdf()
     q = qmc.Sobol(2, scramble=True, seed=seed).random(n)
-    rho, a = np.sqrt(q[:, 0]) * 1.0, q[:, 1] * 2 * math.pi
+    rho, a = np.sqrt(q[:, 0]), q[:, 1] * 2 * math.pi
     o = np.stack([rho * np.cos(a), rho * np.sin(a), np.full(n, -2.0)], 1)
     ray = mi.Ray3f(mi.Point3f(*o.T.astype(np.float32)), mi.Vector3f(0, 0, 1))
     w = np.full(n, math.pi / n)                   # unit irradiance on the unit disc
@@ -73,8 +73,8 @@ def trace(mi, n, seed=0):
     return {p: tuple(np.concatenate(x) for x in v) for p, v in out.items()}
 
 
-def rough_is_polarised(mi):
-    """Whether roughdielectric's Mueller matrix in this variant has anything off [0, 0]."""
+def rough_mueller(mi):
+    """roughdielectric's Mueller matrix for one sample in this variant (is anything off [0, 0]?)."""
     scene = mi.load_dict({"type": "scene", "s": {"type": "sphere", "bsdf": {
         "type": "roughdielectric", "int_ior": IOR, "ext_ior": 1.0, "alpha": 0.01}}})
     bsdf = scene.shapes()[0].bsdf()
@@ -114,7 +114,7 @@ def main():
             print(f"| {p} | {lo}-{hi} | {wp[sel].sum() / wu[sel].sum():.4f} | "
                   f"{go_pol / go_avg:.4f} | {corr:.4f} | "
                   f"{wp[sel].sum() / solid / go_pol:.4f} |")
-    M = rough_is_polarised(mi)
+    M = rough_mueller(mi)
     off = float(np.abs(M - np.diag(np.diag(M))).max())
     print(f"\nroughdielectric (alpha 0.01) in {mi.variant()}: Mueller diagonal "
           f"{np.round(np.diag(M), 4).tolist()}, largest off-diagonal {off:.2e}")
