@@ -53,6 +53,19 @@ def test_convergence_stops_at_the_target(tmp_path):
     assert not r2["converged"] and r2["spp"] == 16               # budget ran out: said so
 
 
+def test_a_round_adds_what_the_floor_predicts_never_more_than_doubling():
+    # 512 spp in 64-spp shards at 0.9799 against 0.98: 640 spp, not 1024
+    assert cv.next_round(8, 0.9799, 0.98) == 2
+    assert cv.next_round(8, 0.95, 0.98) == 8                    # far off: double
+    assert cv.next_round(4, 0.961, 0.98) == 4
+    assert cv.next_round(8, None, 0.98) == 8                    # no floor yet: double
+    for have, floor in ((6, 0.97), (10, 0.979), (3, 0.5)):
+        n = cv.next_round(have, floor, 0.98)
+        assert 1 <= n <= have and ((have + n) % 2 == 0 or n == have)
+        # with the defect falling as 1/N, the new total reaches the target with margin
+        assert n == have or (1 - floor) * have / (have + n) <= (1 - 0.98) / 1.1
+
+
 def test_median_of_means_tames_an_injected_firefly():
     rng = np.random.default_rng(0)
     truth = np.full((20, 30, 3), 0.5)

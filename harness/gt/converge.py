@@ -165,14 +165,32 @@ def z_test(m1, v1, m2, v2, alpha=0.01, dof=None) -> dict:
             "failed_pixels": int((np.abs(z) > z_crit).any(axis=-1).sum())}
 
 
+GROWTH_MARGIN = 1.15   # a round's samples over what the 1/N law predicts (noise of the floor)
+
+
+def next_round(have: int, floor: float | None, target: float) -> int:
+    """Shards to add after `have` shards whose half-against-half floor is `floor`: the floor's
+    defect 1 - floor falls as 1/samples once the noise is small (tire spray 10^4 with the sun:
+    0.039 / 0.020 / 0.011 at 256 / 512 / 1024 spp), so about have * (D / D_target - 1) more,
+    with a margin, an even total (equal halves), and never more than doubling: a floor that
+    misses the target by a little costs a little, not as much again."""
+    if floor is None or not 0 < floor < 1:
+        return have
+    need = have * (1 - floor) / (1 - target) * GROWTH_MARGIN - have
+    add = max(1, math.ceil(need))
+    add += (have + add) % 2
+    return min(add, have)
+
+
 def converge(scene_spec, gt: dict, out_root: Path, target=DEFAULTS["target"],
              shard_spp=DEFAULTS["shard_spp"], max_spp=DEFAULTS["max_spp"],
              time_budget_s=DEFAULTS["time_budget_s"], estimator=DEFAULTS["estimator"],
              client=None, first_round=None, progress=None, timeout_s=SHARD_TIMEOUT_S,
              base_seed=1000, resources=None):
-    """Add shards (in rounds that double the samples) until the droplet-region noise floor
-    of `estimator` reaches `target`, or max_spp / time_budget_s runs out. A round is cut to
-    what the time left allows at the rate measured so far, so the budget holds."""
+    """Add shards in rounds until the droplet-region noise floor of `estimator` reaches
+    `target`, or max_spp / time_budget_s runs out. A round adds what the floor predicts it
+    needs (next_round), and is cut to what the time left allows at the rate measured so far,
+    so the budget holds."""
     t0 = time.perf_counter()
     dirs, mask, cov, history = [], None, None, []
     n_next = first_round or 4         # shards in the first round
@@ -209,7 +227,7 @@ def converge(scene_spec, gt: dict, out_root: Path, target=DEFAULTS["target"],
             break
         if time.perf_counter() - t0 > time_budget_s:
             break
-        n_next = len(dirs)                     # double the samples each round
+        n_next = next_round(len(dirs), f, target)
     shards = load(dirs)
     m, v = mean_and_variance(shards)
     return {"converged": reached, "target": target, "estimator": estimator,
