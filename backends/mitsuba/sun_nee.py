@@ -128,23 +128,27 @@ class _Bins:
         self.spread = np.zeros((MAX_ORDER + 1) * 2 * SPREAD * BINS)
 
     def add(self, p, w, length, cos_in, exit_p, entry_p, d):
+        """Order p's leaving light; points and directions as (3, m) arrays (one contiguous
+        row a component: a trace's 2^21 rays are binned at memory speed)."""
         c = caustic_cos(p, self.ior)
         branch = (cos_in < c).astype(np.int64) if c is not None else np.zeros(len(w), np.int64)
-        theta = np.arccos(np.clip(d[:, 2], -1, 1))
+        theta = np.arccos(np.clip(d[2], -1, 1))
         b = np.minimum((theta / math.pi * BINS).astype(np.int64), BINS - 1)
         idx = (p * 2 + branch) * BINS + b
-        side = d[:, :2] / np.maximum(np.linalg.norm(d[:, :2], axis=1, keepdims=True), 1e-12)
+        side = d[:2] / np.maximum(np.sqrt(d[0] * d[0] + d[1] * d[1]), 1e-12)
         pol = self.pol and p <= POLARISED_ORDERS
         wp = (w * polarisation_ratio(np.full(len(w), p), cos_in, self.ior, pol, self.scale)
               if pol or self.scale != 1 else w)
         parts = {"w": w, "w_pol": wp, "len": wp * length}
+        along = {}
         for name, x in (("ex", exit_p), ("en", entry_p)):
-            coords = (x[:, 2], np.sum(x[:, :2] * side, 1), side[:, 0] * x[:, 1] - side[:, 1] * x[:, 0])
+            along[name] = x[0] * side[0] + x[1] * side[1]
+            coords = (x[2], along[name], side[0] * x[1] - side[1] * x[0])
             for j, c_j in enumerate(coords):
                 parts[f"{name}{j}"] = wp * c_j
         for k, v in parts.items():
             self.sums[k] += np.bincount(idx, v, self.size)
-        x_theta = np.cos(theta) * np.sum(exit_p[:, :2] * side, 1) - np.sin(theta) * exit_p[:, 2]
+        x_theta = np.cos(theta) * along["ex"] - np.sin(theta) * exit_p[2]
         j = np.clip(((x_theta + 1) / 2 * SPREAD).astype(np.int64), 0, SPREAD - 1)
         self.spread += np.bincount(((p * 2 + branch) * SPREAD + j) * BINS + b, wp,
                                    len(self.spread))
@@ -172,18 +176,19 @@ def _trace(mi, bsdf_dict, sun_radius, n, seed, bins: _Bins) -> float:
     def sample(ctx, si, hit):
         # each interface's samples a scrambled Sobol set, shuffled over the rays (padded
         # QMC): stratified as a set, independent of the origin's point
-        q = qmc.Sobol(3, scramble=True, seed=rng).random(n)[rng.permutation(n)].astype(np.float32)
-        bs, bw = bsdf.sample(ctx, si, mi.Float(q[:, 0]), mi.Point2f(q[:, 1], q[:, 2]),
-                             mi.Bool(hit))
+        q = qmc.Sobol(3, scramble=True, seed=rng).random(n).astype(np.float32).T.copy()
+        order = rng.permutation(n)
+        q = [np.take(c, order) for c in q]              # per component: contiguous gathers
+        bs, bw = bsdf.sample(ctx, si, mi.Float(q[0]), mi.Point2f(q[1], q[2]), mi.Bool(hit))
         wo = si.to_world(bs.wo)
         return wo, np.where(hit, np.array(bw[0], np.float64), 0.0)
 
     for chords in range(MAX_ORDER + 1):
         si = scene.ray_intersect(ray, mi.Bool(alive))
         hit = np.array(si.is_valid()) & alive
-        p_hit = np.array(si.p, np.float64).T
+        p_hit = np.array(si.p, np.float64)                  # (3, n) as every vector here
         if chords == 0:
-            cos_in = np.abs(np.sum(np.array(ray.d, np.float64).T * np.array(si.n).T, 1))
+            cos_in = np.abs(np.sum(np.array(ray.d, np.float64) * np.array(si.n), 0))
             entry = p_hit
         else:
             length += np.where(hit, np.array(si.t, np.float64), 0.0)
@@ -191,8 +196,8 @@ def _trace(mi, bsdf_dict, sun_radius, n, seed, bins: _Bins) -> float:
         wo_out, w_out = sample(lobes["R" if chords == 0 else "T"], si, hit)
         wo_in, w_in = sample(lobes["T" if chords == 0 else "R"], si, hit)
         out = hit & (w_out > 0)
-        bins.add(chords, (w * w_out)[out], length[out], cos_in[out], p_hit[out], entry[out],
-                 np.array(wo_out, np.float64).T[out])
+        bins.add(chords, (w * w_out)[out], length[out], cos_in[out], p_hit[:, out],
+                 entry[:, out], np.array(wo_out, np.float64)[:, out])
         w = w * w_in
         alive = hit & (w > 0)
         ray = si.spawn_ray(wo_in)
