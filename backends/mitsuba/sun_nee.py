@@ -61,6 +61,8 @@ class Table:
     entry: np.ndarray           # (P + 1, 2, BINS, 3)
     remainder: float            # share of the scattered energy in orders above P
     scattered: float            # total scattered power of the unit sphere (pi when lossless)
+    near: np.ndarray            # (P + 1, 2, KAPPAS, BINS): near_field at KAPPA_AXIS (kept
+                                # with the table: a second per process to compute)
 
 
 def fresnel_sp(cos_i: np.ndarray, eta: float):
@@ -234,8 +236,10 @@ def measure(mi, bsdf_key: str, ior: float, sun_radius: float, polarisation: bool
         from scipy.ndimage import uniform_filter1d
         spread[SMOOTH_FROM:] = uniform_filter1d(spread[SMOOTH_FROM:], SMOOTH_BINS, axis=-1,
                                                 mode="nearest")
-    return Table(P, spread / solid, np.where(power > 0, S["len"][:P + 1] / safe, 0.0),
-                 point("ex"), point("en"), float(beyond[P] / total), float(total))
+    intensity = spread / solid
+    return Table(P, intensity, np.where(power > 0, S["len"][:P + 1] / safe, 0.0),
+                 point("ex"), point("en"), float(beyond[P] / total), float(total),
+                 near_field(intensity, KAPPA_AXIS))
 
 
 def cached_table(mi, bsdf_key: str, ior: float, sun_radius: float, polarisation: bool,
@@ -257,14 +261,15 @@ def cached_table(mi, bsdf_key: str, ior: float, sun_radius: float, polarisation:
     try:
         with np.load(f) as z:
             return Table(int(z["orders"]), z["intensity"], z["chord"], z["exit"], z["entry"],
-                         float(z["remainder"]), float(z["scattered"]))
+                         float(z["remainder"]), float(z["scattered"]), z["near"])
     except (OSError, KeyError, ValueError):
         pass
     t = measure(mi, bsdf_key, ior, sun_radius, polarisation, rays, fault=fault)
     try:
         root.mkdir(parents=True, exist_ok=True)
         atomic.write(f, lambda fh: np.savez(fh, **{k: getattr(t, k) for k in (
-            "orders", "intensity", "chord", "exit", "entry", "remainder", "scattered")}))
+            "orders", "intensity", "chord", "exit", "entry", "remainder", "scattered",
+            "near")}))
     except OSError:
         pass                     # a read-only home: measured again next time
     return t
@@ -464,11 +469,12 @@ def splat(g: Glints, keep: np.ndarray, resolution) -> np.ndarray:
 
 
 KAPPAS = 48                 # the far field's near-field axis: kappa = r / distance, squared-spaced
+KAPPA_AXIS = (np.arange(KAPPAS) / (KAPPAS - 1)) ** 2
 TRUST = 0.1                 # where the one-dimensional near field is this far off, the disc's
 CHORD_SAMPLES = 8           # points across the disc per exit-location bin, for the disc's
 
 
-def near_field(table: Table, kappas: np.ndarray) -> np.ndarray:
+def near_field(intensity: np.ndarray, kappas: np.ndarray) -> np.ndarray:
     """(P + 1, 2, KAPPAS, BINS): each order's intensity toward a point that sees the droplet
     at scattering angle theta from 1/kappa radii, summed over where on the disc it leaves.
 
@@ -483,17 +489,16 @@ def near_field(table: Table, kappas: np.ndarray) -> np.ndarray:
     theta = (np.arange(BINS) + 0.5) / BINS * math.pi
     fwd = theta < math.pi / 2
     y = (np.arange(CHORD_SAMPLES) + 0.5) / CHORD_SAMPLES * 2 - 1
-    shape = table.intensity.shape[:2] + (len(kappas), BINS)
-    one_d, two_d = np.zeros(shape), np.zeros(shape)
-    for k, kappa in enumerate(kappas):
-        for j in range(SPREAD):
-            x = X_SPREAD[j]
-            row = table.intensity[:, :, j]
-            one_d[:, :, k] += _interp(row, theta - kappa * x)
-            rho = np.where(fwd, theta - kappa * x, math.pi - theta + kappa * x)
-            seen = np.sqrt(rho[None] ** 2 + (kappa * math.sqrt(max(1 - x * x, 0.0)) *
-                                             y[:, None]) ** 2)
-            two_d[:, :, k] += _interp(row, np.where(fwd[None], seen, math.pi - seen)).mean(-2)
+    kap = np.asarray(kappas, np.float64)[:, None]                  # (KAPPAS, 1) against theta
+    one_d = two_d = 0.0
+    for j in range(SPREAD):
+        x = X_SPREAD[j]
+        row = intensity[:, :, j]
+        one_d = one_d + _interp(row, theta - kap * x)
+        rho = np.where(fwd, theta - kap * x, math.pi - theta + kap * x)
+        seen = np.sqrt(rho[:, None] ** 2 + (kap[:, None] * math.sqrt(max(1 - x * x, 0.0)) *
+                                            y[:, None]) ** 2)
+        two_d = two_d + _interp(row, np.where(fwd, seen, math.pi - seen)).mean(-2)
     from scipy.ndimage import uniform_filter1d
     a, b = one_d.sum(axis=(0, 1)), two_d.sum(axis=(0, 1))
     diff = uniform_filter1d(np.abs(b - a), SMOOTH_BINS, axis=-1, mode="nearest")
@@ -520,9 +525,10 @@ class FarField:
         import drjit as dr
         self.mi, self.dr = mi, dr
         fault = os.environ.get(FAULT, "")
-        kap = (np.arange(KAPPAS) / (KAPPAS - 1)) ** 2 * (fault != "nearfield")
-        near = near_field(table, kap)
+        near = (table.near if fault != "nearfield"        # every droplet as if from afar
+                else near_field(table.intensity, 0 * KAPPA_AXIS))
         if fault == "order1":
+            near = near.copy()                  # not the table's own
             near[1] = 0
         chi = np.asarray(scene.material.absorption, np.float64)
         self.absorbs = bool(chi.max() > 0)
