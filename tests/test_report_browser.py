@@ -137,28 +137,30 @@ def test_a_sweep_report_works_in_a_browser(tmp_path, browser):
                 "--grid", "culling=none,cascade", "--images", "all", *SMALL_SUN_TABLE,
                 "--results", tmp_path, "--name", "s")
     assert p.returncode == 0, p.stderr
-    report = tmp_path / "s" / "report.html"
+    sw = tmp_path / "moved" / "s"                          # the folder moves as a whole
+    shutil.move(tmp_path / "s", sw)
+    report = sw / "report.html"
     for alt in ("speed vs error", "frame time vs droplets", "culling speed-up"):
         assert f'alt="{alt}"' in report.read_text(), alt
-    _exercise(browser, report, tmp_path / "s" / "screenshots")
+    _exercise(browser, report, sw / "screenshots")
     points = browser.find_elements(By.CSS_SELECTOR, "details.point")
-    assert len(points) == len(json.loads((tmp_path / "s" / "sweep.json").read_text())["points"])
+    assert len(points) == len(json.loads((sw / "sweep.json").read_text())["points"])
     closed = next(x for x in points if not x.get_attribute("open"))
     closed.find_element(By.TAG_NAME, "summary").click()       # every point's images, not one
     assert closed.get_attribute("open") is not None
     assert closed.find_element(By.CSS_SELECTOR, ".viewer img").size["width"] > 0
-    _keep(tmp_path / "s" / "screenshots", "sweep")
-    every = set(os.listdir(tmp_path / "s" / "report-images"))
-    p = run_cli("report", tmp_path / "s")                  # a sweep's default: the last point
+    _keep(sw / "screenshots", "sweep")
+    every = set(os.listdir(sw / "report-images"))
+    p = run_cli("report", sw)                              # a sweep's default: the last point
     assert p.returncode == 0, p.stderr
-    last = set(os.listdir(tmp_path / "s" / "report-images"))
+    last = set(os.listdir(sw / "report-images"))
     assert last < every                                    # the others' files are gone
     _open(browser, report)
     points = browser.find_elements(By.CSS_SELECTOR, "details.point")
     assert [bool(x.find_elements(By.CSS_SELECTOR, ".viewer")) for x in points] == \
         [False] * (len(points) - 1) + [True]
     link = points[0].find_element(By.CSS_SELECTOR, "a")    # where the left-out frames are
-    assert (tmp_path / "s" / link.get_dom_attribute("href") / "gl-tess" / "image.png").is_file()
+    assert (sw / link.get_dom_attribute("href") / "gl-tess" / "image.png").is_file()
 
 
 def _keep(shots, name):
