@@ -202,6 +202,24 @@ DropletShade shade_droplet(vec3 P, vec3 C, float R, vec3 eye) {
     }
     col += Tv * a_view * back;
 #endif
+#if defined(HAS_LOCAL_ENV) && ENV_ORDERS > 1
+    // orders p = 2 ... ENV_ORDERS of what the droplet sees (the paper stops at p = 1): the
+    // view ray reflected inside at B and at each point after it; a sphere keeps the angle
+    // and the chord, so order p weighs Tv^2 Rv^(p-1) a_view^p and leaves at the p-th point.
+    // Unpolarised Fresnel at each interface, as the reference's RGB path tracer. Of a water
+    // droplet's light p = 2 is 4.4 %, p = 3 0.6 %, p >= 4 0.3 %.
+    {
+        float Rv = fresnel_R(-dot(v, nf), eta);
+        vec3 d = t, Q = B, n = nb, w = Tv * Tv * a_view;
+        for (int p = 2; p <= ENV_ORDERS; ++p) {
+            d = reflect(d, n);
+            Q += chord * d;
+            n = normalize(Q - C);
+            w *= Rv * a_view;
+            col += w * local_env(C, R, Q, refract_out(d, n, eta));
+        }
+    }
+#endif
     DropletShade o;
     o.transmit = Tv * Tv * a_view;               // exit transmittance equals entry (symmetry)
 #ifdef COMPOSITE_OPAQUE

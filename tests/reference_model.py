@@ -53,7 +53,7 @@ def ggx_spec(m, l, o, a):
 class Model:
     """The paper's shading model (docs/design.md, shaders/droplet_shading.glsl) in float64."""
 
-    def __init__(self, scene, composite="transmit", paths="all"):
+    def __init__(self, scene, composite="transmit", paths="all", env_orders=1):
         m, sun = scene.material, scene.sun
         self.eta, self.rough, self.kd = m.ior, m.roughness, m.diffuse_weight
         self.chi = np.asarray(m.absorption, np.float64)
@@ -61,7 +61,7 @@ class Model:
         self.E = np.asarray(sun.irradiance, np.float64)
         self.env = scene.environment
         self.cube = envmod.bake_cubemap(self.env) if self.env.type != "none" else None
-        self.composite, self.paths = composite, paths
+        self.composite, self.paths, self.env_orders = composite, paths, env_orders
 
     def env_rad(self, d):
         if self.cube is None:
@@ -139,6 +139,18 @@ class Model:
             back += np.where((~direct_b & ok)[:, None], c, 0.0)
         col = col + self.sun_open(C)[:, None] * (front + Tv[:, None] * a_view * back)
         trans = (Tv * Tv)[:, None] * a_view
+        # orders p >= 2 of the environment: reflected inside at each exit point in turn, the
+        # next point found by intersecting the sphere again (not by the equal-chord shortcut)
+        d, Q, n, w = t, B, nb, trans
+        for _ in range(2, self.env_orders + 1):
+            d = d - 2 * _dot(d, n)[:, None] * n
+            b2 = _dot(Q - C, d)
+            ln = np.maximum(-b2 + np.sqrt(np.maximum(b2 * b2 - (_dot(Q - C, Q - C) - R * R),
+                                                     0)), 0)
+            Q = Q + ln[:, None] * d
+            n = _unit(Q - C)
+            w = w * Rv[:, None] * np.exp(-self.chi * ln[:, None])
+            col = col + w * self.seen(Q, refract_out(d, n, eta))
         if self.composite == "opaque":
             col = col + trans * self.seen(B, refract_out(t, nb, eta))
             trans = np.zeros_like(trans)
@@ -176,11 +188,11 @@ def ray_sphere_front(o, d, C, R):
     return np.where(t > 0, t, np.inf)
 
 
-def render_pixels(scene, px, py, layers=8, composite="transmit", paths="all"):
+def render_pixels(scene, px, py, layers=8, composite="transmit", paths="all", env_orders=1):
     """Reference colour of the given pixel centres: droplets hit along each ray, nearest first,
     composited front to back over the environment (scenes without occluders)."""
     assert not scene.occluders, "reference caster handles droplets over the environment only"
-    model = Model(scene, composite, paths)
+    model = Model(scene, composite, paths, env_orders)
     cam = scene.camera
     eye = np.asarray(cam.position, np.float64)
     d = cam.pixel_rays(px, py)

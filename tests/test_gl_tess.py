@@ -112,6 +112,28 @@ def test_shading_matches_float64_model(mat, composite):
     assert np.median(err) < 2e-4
 
 
+@pytest.mark.parametrize("mat", [dict(ior=1.333, roughness=0.3, absorption=(3, 1, 0.5)),
+                                 dict(ior=1.8, roughness=0.25, absorption=(0, 0, 0))],
+                         ids=["water-absorb", "n1.8"])
+@pytest.mark.parametrize("composite", ["transmit", "opaque"])
+def test_internal_orders_of_the_environment_match_float64(mat, composite):
+    """env_orders = 3: the light reflected once and twice inside before it leaves (4.4 %
+    and 0.6 % of a water droplet's light), against the float64 model, which finds each next
+    point by intersecting the sphere again; leaving them out is seen."""
+    scene = _shading_scene(**mat)
+    fr = render(scene, fixed_level=64, composite=composite, peel_layers=2, env_orders=3,
+                **PAPER)
+    dist = silhouette_distance_px(scene)
+    py, px = np.nonzero(dist < -3)
+    want = ref.render_pixels(scene, px + 0.5, py + 0.5, composite=composite, env_orders=3)
+    got = fr.image[py, px].astype(np.float64)
+    err = np.abs(got - want) / (np.abs(want) + 0.02)
+    assert np.percentile(err, 99) < 2e-3, np.percentile(err, [50, 99, 100])
+    paper = ref.render_pixels(scene, px + 0.5, py + 0.5, composite=composite)
+    miss = np.abs(got - paper) / (np.abs(want) + 0.02)
+    assert np.percentile(miss, 90) > 1e-2, np.percentile(miss, [50, 90])
+
+
 def test_depth_peeling_matches_cpu_compositing():
     rng = np.random.default_rng(3)
     c = np.stack([rng.uniform(-0.25, 0.25, 12), rng.uniform(-0.2, 0.2, 12),

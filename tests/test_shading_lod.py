@@ -66,10 +66,11 @@ def test_the_sun_table_is_the_full_models_disc_average(backend, sun_dir, sun_mod
 
 
 @functools.lru_cache(maxsize=None)
-def _disc_reference(view, composite):
+def _disc_reference(view, composite, env_orders=1):
     """The float64 disc average of the big droplet seen from `view` (both backends' test)."""
     sc = _big_droplet((0, -1, 0), sky=True, eye=view)
-    return disc_average(Model(sc, composite=composite), -np.asarray(view), 0.35)
+    return disc_average(Model(sc, composite=composite, env_orders=env_orders),
+                        -np.asarray(view), 0.35)
 
 
 @pytest.mark.parametrize("backend", [GLImpostorBackend, GLTessBackend])
@@ -95,6 +96,22 @@ def test_the_environment_table_is_the_full_models_disc_average(backend, composit
     np.testing.assert_allclose(lod.image[inside], want, rtol=5e-3)
     if composite == "opaque":
         assert np.ptp(lod.image[inside], axis=0).max() <= 1e-5     # one value per droplet
+
+
+@pytest.mark.parametrize("composite", ["opaque", "transmit"])
+def test_the_environment_table_holds_the_internal_orders(composite):
+    """env_orders = 3 baked into the table: the float64 disc average with the two internal
+    reflections, and not the one without them."""
+    view = (3, 8, 8.5)
+    sc = _big_droplet((0, -1, 0), sky=True, eye=view)
+    bare = _big_droplet((0, -1, 0), sky=True, droplets=False, eye=view)
+    lod = render(sc, backend=GLImpostorBackend, composite=composite, env_orders=3,
+                 shade_lod_px=projected_radius_px(sc)[0] * 1.5)
+    inside = lod.coverage > 0.99
+    behind = render(bare, backend=GLImpostorBackend, composite=composite).image[inside]
+    (col, tr), (col1, tr1) = (_disc_reference(view, composite, k) for k in (3, 1))
+    np.testing.assert_allclose(lod.image[inside], col + tr * behind, rtol=5e-3)
+    assert np.abs(lod.image[inside] - (col1 + tr1 * behind)).max() > 0.01 * col.max()
 
 
 def test_the_transmittance_table_against_a_float64_quadrature():

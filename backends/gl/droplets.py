@@ -113,6 +113,13 @@ class GLDropletBackend(Backend):
         "refracted_paths": Option("all", "light the point with every real refracted sun path "
                                   "or only the first (the paper)", str,
                                   choices=("all", "first")),
+        "env_orders": Option(1, "the environment's light through the droplet by order: p = 0 "
+                             "(reflection), 1 (through), then each internal reflection up to "
+                             "this p (1: the paper's R + T^2; 3 leaves 0.3 % of a water "
+                             "droplet's light out, but with local_env = cubemap it adds to "
+                             "droplets already too bright: docs/measurements/"
+                             "shading-lod-and-orders-tire-spray-1e4-640x360.md)", int, lo=1,
+                             hi=8),
         "culling": Option("none", "culling: none, occlusion (transform feedback against the "
                           "opaque depth), cascade (also before each peel layer), occlusion-hiz "
                           "(max-depth mip pyramid)", str, choices=MODES),
@@ -268,6 +275,7 @@ class GLDropletBackend(Backend):
                 "HAS_ABSORPTION": max(m.absorption) > 0,
                 "COMPOSITE_OPAQUE": settings["composite"] == "opaque",
                 "PATHS_FIRST": settings["refracted_paths"] == "first",
+                "ENV_ORDERS": settings["env_orders"],
                 "COVERAGE_ANALYTIC": settings["coverage"] == "analytic",
                 "LOCAL_SCREEN": "screen" in settings["local_env"],
                 "LOCAL_PROBE": "probe" in settings["local_env"],

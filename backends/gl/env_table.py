@@ -29,7 +29,7 @@ class EnvTable:
         digest, the tables' keys), for bake_cache."""
         lo, hi, self.bins, r_uniform = radius_bins(radii, defines, bins)
         env_only = {k: v for k, v in defines.items()
-                    if k in ("HAS_ENV", "HAS_ABSORPTION", "COMPOSITE_OPAQUE")}
+                    if k in ("HAS_ENV", "HAS_ABSORPTION", "COMPOSITE_OPAQUE", "ENV_ORDERS")}
         if medium:
             env_only.update(INTERDROPLET=True, MEDIUM_BAKE=medium)
         defs = {**env_only, **(sizes or {})}
