@@ -173,14 +173,28 @@ def test_the_error_split_sums_to_the_total_and_is_in_the_report(tmp_path):
     split = point["error_split"]
     assert set(split["entries"]) == {"gl-tess", "gl-impostor"}
     for name, parts in split["entries"].items():
-        total = sum(parts[k] for k in ("tessellation", "coverage", "local_scene",
-                                       "droplet_droplet", "model_and_glints", "gt_noise"))
+        total = sum(parts[k] for k in ("tessellation", "coverage", "shading_lod",
+                                       "local_scene", "droplet_droplet", "model_and_glints",
+                                       "gt_noise"))
         assert total == pytest.approx(parts["total"], abs=1e-9), name
         assert parts["total"] == pytest.approx(
             1 - point["entries"][name]["metrics"]["ssim_cov"], abs=1e-9)
     html = (tmp_path / "s" / "report.html").read_text()
     assert "Error split" in html and 'alt="error split"' in html and "droplet score" in html
-    assert "droplet score" in p.stdout
+    assert "droplet score" in p.stdout and "shading level of detail" in html
+    # the level of detail's part: the supersampled reference again, every pixel fully shaded
+    assert split["references"]["hi_full"] == "gl-impostor-ss8-lod0"
+    full = json.loads((tmp_path / "s" / "gl-impostor-ss8-lod0" / "run.json").read_text())
+    assert full["settings"]["shade_lod_px"] == 0 and full["settings"]["supersample"] == 8
+    assert not np.array_equal(np.load(tmp_path / "s" / "gl-impostor-ss8" / "image.npy"),
+                              np.load(tmp_path / "s" / "gl-impostor-ss8-lod0" / "image.npy"))
+    # GL without the level of detail: nothing to remove, the part is 0 and not rendered
+    p = run_cli(*args, "--set", "shade_lod_px=0", "--name", "nolod")
+    assert p.returncode == 0, p.stderr
+    split = json.loads((tmp_path / "nolod" / "point.json").read_text())["error_split"]
+    assert "hi_full" not in split["references"] and \
+        not (tmp_path / "nolod" / "gl-impostor-ss8-lod0").exists()
+    assert all(parts["shading_lod"] == 0 for parts in split["entries"].values())
     # GL that renders what an ablation GT removes: no split (its parts would be negative),
     # no references rendered for it, and the report says why (the GT comes from the cache)
     p = run_cli(*args, "--set", "gl-impostor.local_env=trace", "--set", "interdroplet=medium",

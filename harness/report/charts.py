@@ -11,6 +11,7 @@ from collections import defaultdict
 import numpy as np
 
 SPLIT_LABELS = {"tessellation": "tessellation", "coverage": "sub-pixel coverage",
+                "shading_lod": "shading level of detail",
                 "local_scene": "local scene in refraction/reflection",
                 "droplet_droplet": "light between droplets",
                 "model_and_glints": "shading model + sun glints", "gt_noise": "GT noise"}

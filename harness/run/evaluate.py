@@ -16,8 +16,8 @@ from harness.score import metrics
 from harness.jobs import output
 
 HEADLINE = "ssim_cov"          # the normalised score of this is the headline figure
-SPLIT_PARTS = ("tessellation", "coverage", "local_scene", "droplet_droplet", "model_and_glints",
-               "gt_noise")
+SPLIT_PARTS = ("tessellation", "coverage", "shading_lod", "local_scene", "droplet_droplet",
+               "model_and_glints", "gt_noise")
 
 
 def image(point_dir: Path, e: dict, name="image.npy"):
@@ -143,8 +143,10 @@ def error_split(point_dir, entries, refs, ref, cov, floor) -> dict | None:
     removes (telescoping, so the parts sum to the total):
       tessellation      gl-impostor (exact geometry) against this entry
       coverage          gl-impostor at high supersampling against gl-impostor
-      local_scene       high supersampling against the `envonly` GT (no occluders after the
-                        first droplet hit) instead of the full one
+      shading_lod       the same without the shading level of detail (shade_lod_px = 0:
+                        every pixel shaded by the full model) against it
+      local_scene       that image against the `envonly` GT (no occluders after the first
+                        droplet hit) instead of the full one
       droplet_droplet   against the `isolated` GT (droplets see only the sky) instead
       gt_noise          1 - the full GT's predicted floor
       model_and_glints  what is left: the shading model, sun glints, the ablation GTs' noise.
@@ -163,19 +165,25 @@ def error_split(point_dir, entries, refs, ref, cov, floor) -> dict | None:
         return None
     s = lambda img, r: dm.region_scores(img, r, cov, with_flip=False)[HEADLINE]  # noqa: E731
     hi = image(point_dir, refs["hi"])
+    # without the level of detail (a point rendered before that reference: the same image)
+    full = image(point_dir, refs["hi_full"]) if "hi_full" in refs else hi
     s_imp = imp["metrics"][HEADLINE]
-    s_hi, s_env = s(hi, ref), s(hi, image(point_dir, refs["envonly"]))
-    s_iso = s(hi, image(point_dir, refs["isolated"]))
+    s_hi, s_full = s(hi, ref), s(full, ref)
+    s_env = s(full, image(point_dir, refs["envonly"]))
+    s_iso = s(full, image(point_dir, refs["isolated"]))
     noise = 1.0 - floor[HEADLINE]
-    out = {"metric": f"1 - {HEADLINE}", "references": {k: refs[k]["dir"] for k in need},
-           "scores": {"hi_vs_full": s_hi, "hi_vs_envonly": s_env, "hi_vs_isolated": s_iso},
+    used = (*need, *(("hi_full",) if "hi_full" in refs else ()))
+    out = {"metric": f"1 - {HEADLINE}", "references": {k: refs[k]["dir"] for k in used},
+           "scores": {"hi_vs_full": s_hi, "hi_lod0_vs_full": s_full,
+                      "hi_lod0_vs_envonly": s_env, "hi_lod0_vs_isolated": s_iso},
            "entries": {}}
     for name, e in entries.items():
         if e["status"] != "ok" or not name.startswith("gl-"):
             continue
         s_x = e["metrics"][HEADLINE]
         parts = {"tessellation": s_imp - s_x, "coverage": s_hi - s_imp,
-                 "local_scene": s_env - s_hi, "droplet_droplet": s_iso - s_env,
+                 "shading_lod": s_full - s_hi, "local_scene": s_env - s_full,
+                 "droplet_droplet": s_iso - s_env,
                  "model_and_glints": 1.0 - s_iso - noise, "gt_noise": noise}
         out["entries"][name] = {"total": 1.0 - s_x, **parts}
     return out

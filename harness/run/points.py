@@ -74,7 +74,8 @@ HI_SUPERSAMPLE = 8       # the error split's "correct coverage" GL render (gl-im
 def reference_jobs(gt: dict, conv: dict | None, settings: dict, ablation: int) -> dict:
     """The extra renders a point is scored with: the null image (no droplets), and for the
     error split (ablation: their spp cap, 0 = none; none where the split does not apply) the
-    two ablation GTs and gl-impostor at high supersampling.
+    two ablation GTs and gl-impostor at high supersampling (with and without its shading
+    level of detail).
     name -> (backend, settings, folder, extra job keys). They use seed 0 like the reference
     (common random numbers: where a scene part is the same, so is its noise)."""
     base = {k: v for k, v in gt.items() if k not in (*CONVERGE_KEYS, "seeds")}
@@ -86,10 +87,12 @@ def reference_jobs(gt: dict, conv: dict | None, settings: dict, ablation: int) -
             jobs[ab] = (reference_name(), {**base, "spp": min(spp, ablation), "seed": 0,
                              "coverage_spp": 0, "ablation": ab}, f"gt-{ab}", {})
         if "gl-impostor" in settings:
-            jobs["hi"] = ("gl-impostor", {**settings["gl-impostor"],
-                                          "supersample": HI_SUPERSAMPLE, "warmup": 0,
-                                          "frames": 1},
-                          f"gl-impostor-ss{HI_SUPERSAMPLE}", {})
+            hi = {**settings["gl-impostor"], "supersample": HI_SUPERSAMPLE, "warmup": 0,
+                  "frames": 1}
+            jobs["hi"] = ("gl-impostor", hi, f"gl-impostor-ss{HI_SUPERSAMPLE}", {})
+            if float(hi.get("shade_lod_px", 1)) != 0:     # and without the level of detail
+                jobs["hi_full"] = ("gl-impostor", {**hi, "shade_lod_px": 0},
+                                   f"gl-impostor-ss{HI_SUPERSAMPLE}-lod0", {})
     return jobs
 
 
