@@ -1,7 +1,9 @@
 """The ground truth's variance knobs, measured. The sun disk's angular radius and the droplet
-roughness trade GT variance (sun glints through droplets are found by BSDF sampling only, so
-their variance grows as the disk's solid angle shrinks against the lobe width) against the
-mismatch with the GL model (a delta sun, Cook-Torrance lobes). For each (radius, roughness)
+roughness trade GT variance against the mismatch with the GL model. With the path-traced sun
+(`--gt-set sun=pathtraced`) glints through droplets are found by BSDF sampling only, so their
+variance grows as the disk's solid angle shrinks against the lobe width; with the default
+`sun = nee` the sun through the first droplet is noise-free and the radius moves the mismatch
+only. For each (radius, roughness)
 the same scene is rendered as S GT shards and once by the GL backend; per point:
 
 - variance: the droplet-region noise floor (SSIM between the two halves' estimates, plain
