@@ -188,6 +188,15 @@ def test_the_error_split_sums_to_the_total_and_is_in_the_report(tmp_path):
     assert full["settings"]["shade_lod_px"] == 0 and full["settings"]["supersample"] == 8
     assert not np.array_equal(np.load(tmp_path / "s" / "gl-impostor-ss8" / "image.npy"),
                               np.load(tmp_path / "s" / "gl-impostor-ss8-lod0" / "image.npy"))
+    # a folder scored before the part existed still makes a report (the part as a dash)
+    summary = tmp_path / "s" / "summary.json"
+    old = json.loads(summary.read_text())
+    for parts in old["point"]["error_split"]["entries"].values():
+        parts["model_and_glints"] += parts.pop("shading_lod")
+    summary.write_text(json.dumps(old))
+    p = run_cli("report", tmp_path / "s")
+    assert p.returncode == 0, p.stderr
+    assert "shading level of detail</th>" in (tmp_path / "s" / "report.html").read_text()
     # GL without the level of detail: nothing to remove, the part is 0 and not rendered
     p = run_cli(*args, "--set", "shade_lod_px=0", "--name", "nolod")
     assert p.returncode == 0, p.stderr

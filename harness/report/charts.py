@@ -247,7 +247,7 @@ def error_split(bars) -> bytes:
     y = np.arange(len(bars))
     pos, neg = np.zeros(len(bars)), np.zeros(len(bars))
     for k in SPLIT_PARTS:
-        v = np.array([b[1][k] for b in bars], float)
+        v = np.nan_to_num(np.array([b[1][k] for b in bars], float))   # None: not measured
         left = np.where(v >= 0, pos, neg)
         ax.barh(y, v, left=left, label=SPLIT_LABELS[k], height=0.6)
         pos += np.maximum(v, 0)

@@ -209,6 +209,8 @@ def _split(points) -> dict | None:
     bars = []
     for p in points:
         for name, parts in ((p.get("error_split") or {}).get("entries") or {}).items():
+            # a point scored before a part existed has none (None: shown as a dash)
+            parts = {"total": parts["total"], **{k: parts.get(k) for k in SPLIT_PARTS}}
             bars.append((f"{name} @ {point_title(p)}" if len(points) > 1 else name, parts))
     if not bars:
         why = [p["error_split"]["why_not"] for p in points
