@@ -90,6 +90,18 @@ def _shading_scene(**mat):
                                                     irradiance=(2.0, 1.8, 1.5)))
 
 
+def _against_float64(scene, composite, env_orders=1):
+    """GL's and the float64 model's colours at the pixels well inside the droplet (away from
+    the rim, where facets and coverage differ), and the relative error between them."""
+    fr = render(scene, fixed_level=64, composite=composite, peel_layers=2,
+                env_orders=env_orders, **PAPER)
+    py, px = np.nonzero(silhouette_distance_px(scene) < -3)
+    want = ref.render_pixels(scene, px + 0.5, py + 0.5, composite=composite,
+                             env_orders=env_orders)
+    got = fr.image[py, px].astype(np.float64)
+    return got, want, np.abs(got - want) / (np.abs(want) + 0.02), (px + 0.5, py + 0.5)
+
+
 @pytest.mark.parametrize("mat", [
     dict(ior=1.333, roughness=0.3, absorption=(0, 0, 0)),
     dict(ior=1.333, roughness=0.2, absorption=(3, 1, 0.5), diffuse_weight=0.4),
@@ -98,14 +110,7 @@ def _shading_scene(**mat):
 ], ids=["water", "water-diffuse-absorb", "n1.8", "n2.5"])
 @pytest.mark.parametrize("composite", ["transmit", "opaque"])
 def test_shading_matches_float64_model(mat, composite):
-    scene = _shading_scene(**mat)
-    fr = render(scene, fixed_level=64, composite=composite, peel_layers=2, **PAPER)
-    # pixels well inside the droplet (away from the rim, where facets and coverage differ)
-    dist = silhouette_distance_px(scene)
-    py, px = np.nonzero(dist < -3)
-    want = ref.render_pixels(scene, px + 0.5, py + 0.5, composite=composite)
-    got = fr.image[py, px].astype(np.float64)
-    err = np.abs(got - want) / (np.abs(want) + 0.02)
+    _, _, err, _ = _against_float64(_shading_scene(**mat), composite)
     # float32 on the device vs float64; the 1 % tail is the terminator, where a facet normal
     # and the exact one can fall on different sides of dot(L, n) = 0
     assert np.percentile(err, 99) < 2e-3, np.percentile(err, [50, 99, 100])
@@ -121,15 +126,9 @@ def test_internal_orders_of_the_environment_match_float64(mat, composite):
     and 0.6 % of a water droplet's light), against the float64 model, which finds each next
     point by intersecting the sphere again; leaving them out is seen."""
     scene = _shading_scene(**mat)
-    fr = render(scene, fixed_level=64, composite=composite, peel_layers=2, env_orders=3,
-                **PAPER)
-    dist = silhouette_distance_px(scene)
-    py, px = np.nonzero(dist < -3)
-    want = ref.render_pixels(scene, px + 0.5, py + 0.5, composite=composite, env_orders=3)
-    got = fr.image[py, px].astype(np.float64)
-    err = np.abs(got - want) / (np.abs(want) + 0.02)
+    got, want, err, (px, py) = _against_float64(scene, composite, env_orders=3)
     assert np.percentile(err, 99) < 2e-3, np.percentile(err, [50, 99, 100])
-    paper = ref.render_pixels(scene, px + 0.5, py + 0.5, composite=composite)
+    paper = ref.render_pixels(scene, px, py, composite=composite)
     miss = np.abs(got - paper) / (np.abs(want) + 0.02)
     assert np.percentile(miss, 90) > 1e-2, np.percentile(miss, [50, 90])
 

@@ -73,6 +73,17 @@ def _disc_reference(view, composite, env_orders=1):
                         -np.asarray(view), 0.35)
 
 
+def _table_image(view, backend, composite, **st):
+    """The big droplet drawn by the level of detail from `view`: the frame, its fully covered
+    pixels and the sky behind them."""
+    sc = _big_droplet((0, -1, 0), sky=True, eye=view)
+    bare = _big_droplet((0, -1, 0), sky=True, droplets=False, eye=view)
+    lod = render(sc, backend=backend, composite=composite,
+                 shade_lod_px=projected_radius_px(sc)[0] * 1.5, **st)
+    inside = lod.coverage > 0.99
+    return lod, inside, render(bare, backend=backend, composite=composite).image[inside]
+
+
 @pytest.mark.parametrize("backend", [GLImpostorBackend, GLTessBackend])
 @pytest.mark.parametrize("composite", ["opaque", "transmit"])
 @pytest.mark.parametrize("view", [(0, 0, 12), (3, 8, 8.5), (-6, -4, 9.5), (2, -11, 4)])
@@ -84,15 +95,11 @@ def test_the_environment_table_is_the_full_models_disc_average(backend, composit
     (the x4-supersampled GL image itself comes out ~1 % low: its rim, where Fresnel
     reflection climbs to 1, is under-resolved); a wrong lat-long convention, a missing term
     or a transmittance from the wrong table is off by 10-100 %."""
-    sc = _big_droplet((0, -1, 0), sky=True, eye=view)
-    bare = _big_droplet((0, -1, 0), sky=True, droplets=False, eye=view)
-    lod = render(sc, backend=backend, composite=composite,
-                 shade_lod_px=projected_radius_px(sc)[0] * 1.5)
+    lod, inside, behind = _table_image(view, backend, composite)
     assert "DROPLET_FLAT" in lod.extra["defines"] and "SUN_TABLE" not in lod.extra["defines"]
     col, tr = _disc_reference(view, composite)
-    inside = lod.coverage > 0.99
     assert inside.sum() > 20000
-    want = col + tr * render(bare, backend=backend, composite=composite).image[inside]
+    want = col + tr * behind
     np.testing.assert_allclose(lod.image[inside], want, rtol=5e-3)
     if composite == "opaque":
         assert np.ptp(lod.image[inside], axis=0).max() <= 1e-5     # one value per droplet
@@ -103,12 +110,7 @@ def test_the_environment_table_holds_the_internal_orders(composite):
     """env_orders = 3 baked into the table: the float64 disc average with the two internal
     reflections, and not the one without them."""
     view = (3, 8, 8.5)
-    sc = _big_droplet((0, -1, 0), sky=True, eye=view)
-    bare = _big_droplet((0, -1, 0), sky=True, droplets=False, eye=view)
-    lod = render(sc, backend=GLImpostorBackend, composite=composite, env_orders=3,
-                 shade_lod_px=projected_radius_px(sc)[0] * 1.5)
-    inside = lod.coverage > 0.99
-    behind = render(bare, backend=GLImpostorBackend, composite=composite).image[inside]
+    lod, inside, behind = _table_image(view, GLImpostorBackend, composite, env_orders=3)
     (col, tr), (col1, tr1) = (_disc_reference(view, composite, k) for k in (3, 1))
     np.testing.assert_allclose(lod.image[inside], col + tr * behind, rtol=5e-3)
     assert np.abs(lod.image[inside] - (col1 + tr1 * behind)).max() > 0.01 * col.max()

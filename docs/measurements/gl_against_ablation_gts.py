@@ -24,19 +24,9 @@ ids, radius = dm.footprints(scene)
 owned = np.bincount(ids[ids >= 0], minlength=len(radius)) > 0
 
 
-def setting(v):
-    try:
-        return int(v)
-    except ValueError:
-        try:
-            return float(v)
-        except ValueError:
-            return v
-
-
 print("configuration | GT | ssim_cov | luminance GL/GT | droplets' light GL/GT")
 for cfg in sys.argv[2:]:
-    st = {k: setting(v) for k, v in (kv.split("=") for kv in cfg.split(",") if kv)}
+    st = dict(kv.split("=", 1) for kv in cfg.split(",") if kv)     # parsed as --set is
     b = load_backend("gl-impostor")()
     b.prepare(scene, b.settings(st))
     img = b.render().image.astype(np.float64)
