@@ -11,7 +11,7 @@ import numpy as np
 
 from scenes import Scene
 from ..base import Backend, Frame, Option, cpu_model
-from . import sun_nee, translate, variants
+from . import focus, sun_nee, translate, variants
 from .environment import sun_envmap
 from .variants import VARIANTS, select_variant
 
@@ -59,6 +59,10 @@ class MitsubaBackend(Backend):
                                    str, choices=("fresnel", "rgb")),
         "sun_rays": Option(sun_nee.RAYS, "with sun = nee: rays traced at one sphere to measure "
                            "the orders' table", int, lo=1 << 12, hi=1 << 26),
+        "outside_share": Option(0.125, "share of spp rendered at pixels farther than "
+                                f"{focus.MARGIN_PX} px from every droplet, which no droplet "
+                                "score reads (focus.py; 1 = every pixel at spp)", float,
+                                lo=1e-3, hi=1.0),
         "variant": Option("auto", "Mitsuba variant", str, choices=("auto",) + VARIANTS),
         "coverage_spp": Option(16, "spp of the droplet-coverage mask rendered with the first "
                                "frame (0 = none)", int, lo=0, hi=4096),
@@ -111,6 +115,7 @@ class MitsubaBackend(Backend):
         self.sun_image = self._sun_glints(bounce) if self.nee else None
         self.load_ms = (time.perf_counter() - t) * 1e3
         self.frame_index = 0
+        self.near = None                       # focus.region, made on the first render
 
     # -- the sun through the first droplet (sun = nee) -----------------------------------------
     def _sun_table(self):
@@ -148,12 +153,16 @@ class MitsubaBackend(Backend):
         return translate.scene_dict(self.mi, self.scene, self.s, self.counts, **kw)
 
     # -- rendering ----------------------------------------------------------------------------
-    def _render(self, mi_scene, seed):
+    def _render(self, mi_scene, seed, counts=None):
+        """counts: (H, W) samples per pixel (focus.py); None: spp in every pixel."""
         mi, dr = self.mi, self.dr
         with dr.scoped_set_flag(dr.JitFlag.KernelHistory, True):
             t = time.perf_counter()
-            img = mi.render(mi_scene, spp=self.s["spp"], seed=seed)
-            arr = np.array(img, dtype=np.float32)          # forces evaluation
+            if counts is None:
+                img = mi.render(mi_scene, spp=self.s["spp"], seed=seed)
+                arr = np.array(img, dtype=np.float32)      # forces evaluation
+            else:
+                arr = focus.render(mi, dr, mi_scene, counts, seed)
             wall = (time.perf_counter() - t) * 1e3
             hist = dr.kernel_history()
         compile_ms = sum(k.get("codegen_time", 0.0) + k.get("backend_time", 0.0)
@@ -161,6 +170,15 @@ class MitsubaBackend(Backend):
         return arr, wall, compile_ms
 
     RESEED_KEYS = ("seed", "spp", "coverage_spp", "warmup", "frames")
+
+    def sample_counts(self):
+        """Samples per pixel, or None where every pixel gets spp (mi.render)."""
+        if self.s["outside_share"] >= 1:
+            return None
+        if self.near is None:
+            self.near = focus.region(self.scene)
+        c = focus.sample_counts(self.near, self.s["spp"], self.s["outside_share"])
+        return None if (c == self.s["spp"]).all() else c
 
     def reseed(self, scene: Scene, settings: dict) -> None:
         """Render further shards of the prepared scene: only sampling settings may change."""
@@ -175,7 +193,7 @@ class MitsubaBackend(Backend):
     def render(self) -> Frame:
         seed = self.s["seed"] + self.frame_index * 1_000_003   # fresh noise per frame
         self.frame_index += 1
-        img, wall, compile_ms = self._render(self.mi_scene, seed)
+        img, wall, compile_ms = self._render(self.mi_scene, seed, self.sample_counts())
         if self.sun_image is not None:
             img[..., :3] += self.sun_image
         timings = {"compile": compile_ms, "render": max(wall - compile_ms, 0.0)}
