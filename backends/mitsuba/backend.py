@@ -137,9 +137,9 @@ class MitsubaBackend(Backend):
         if self.s["sun_beyond_first"] == "table":
             levels = (None if self.s["geometry"] == "exact"
                       else translate.droplet_levels(scene, self.s["mesh_tol_px"]))
-            lookups = sun_nee.droplet_lookups([x for x in (self.mi_scene, bounce) if x],
-                                              scene, levels)
-            integ.far_field = sun_nee.FarField(mi, self.table, scene, lookups, offsets)
+            traced = [x for x in (self.mi_scene, bounce) if x]
+            lookups = sun_nee.droplet_lookups(traced, scene, levels)
+            integ.far_field = sun_nee.FarField(mi, self.table, scene, lookups, offsets, traced)
         g = sun_nee.glints(scene, self.table, offsets)
         to_sun = -np.asarray(scene.sun.direction, np.float64)
         to_sun /= np.linalg.norm(to_sun)

@@ -59,19 +59,20 @@ class DropletPath(mi.SamplingIntegrator):
 
     def sample(self, scene, sampler, ray, medium=None, active=True):
         if self.ablation == "none":
-            return self.trace(scene, sampler, ray, active, False)
+            return self.trace(scene, sampler, ray, active, False, 0)
         # the camera ray's first hit decides: a droplet (no emitter) -> the rest of the path
         # in the occluder-free scene, where that droplet is still the first hit
         first = scene.ray_intersect(ray, ray_flags=mi.RayFlags.Minimal, coherent=True,
                                     active=active)
         droplet = mi.Bool(active) & first.is_valid() & (first.shape.emitter() == None)  # noqa
-        L1, v1, _ = self.trace(scene, sampler, ray, mi.Bool(active) & ~droplet, False)
+        L1, v1, _ = self.trace(scene, sampler, ray, mi.Bool(active) & ~droplet, False, 0)
         L2, v2, _ = self.trace(self.bounce_scene, sampler, ray, droplet,
-                               self.ablation == "isolated")
+                               self.ablation == "isolated", 1)
         return dr.select(droplet, L2, L1), dr.select(droplet, v2, v1), []
 
     @dr.syntax
-    def trace(self, scene, sampler, ray, active, isolated):
+    def trace(self, scene, sampler, ray, active, isolated, which):
+        """which: 0 for the rendered scene, 1 for the bounce scene (FarField's order)."""
         ctx = mi.BSDFContext()
         ray = mi.Ray3f(ray)
         depth = mi.UInt32(0)
@@ -111,7 +112,7 @@ class DropletPath(mi.SamplingIntegrator):
             on_drop, entered, no_sun, later = self.estimators_vertex(
                 si, depth, on_drop, entered, arrived_inside, from_inside)
             if self.far_field is not None:
-                L += beta * self.far_field.radiance(scene, si, ray.o, active & later)
+                L += beta * self.far_field.radiance(which, si, ray.o, active & later)
             active_next = (depth + 1 < self.max_depth) & si.is_valid()
             L += beta * self.emitter_sample(scene, si, bsdf, ctx, sampler, isolated,
                                             active_next, no_sun)

@@ -471,6 +471,7 @@ def splat(g: Glints, keep: np.ndarray, resolution) -> np.ndarray:
 KAPPAS = 48                 # the far field's near-field axis: kappa = r / distance, squared-spaced
 KAPPA_AXIS = (np.arange(KAPPAS) / (KAPPAS - 1)) ** 2
 TRUST = 0.1                 # where the one-dimensional near field is this far off, the disc's
+RADIUS_NODES = 32           # the far field's summed table: radius nodes (absorption's exp(-chi r L)
 CHORD_SAMPLES = 8           # points across the disc per exit-location bin, for the disc's
 
 
@@ -521,7 +522,9 @@ class FarField:
     (docs/measurements/sun-nee-reference.md).
     Tables (numpy, here): per order and branch, intensity against (kappa, theta), and chords."""
 
-    def __init__(self, mi, table: Table, scene, lookups, offset_frac: np.ndarray):
+    def __init__(self, mi, table: Table, scene, lookups, offset_frac: np.ndarray, mi_scenes):
+        """mi_scenes: the scenes paths are traced in (the rendered one, and the ablations'
+        bounce scene), in the order the integrator names them (`which`)."""
         import drjit as dr
         self.mi, self.dr = mi, dr
         fault = os.environ.get(FAULT, "")
@@ -531,18 +534,25 @@ class FarField:
             near = near.copy()                  # not the table's own
             near[1] = 0
         chi = np.asarray(scene.material.absorption, np.float64)
-        self.absorbs = bool(chi.max() > 0)
-        if not self.absorbs:                    # one table: the orders' sum
-            near = near.sum(axis=(0, 1), keepdims=True)
-        self.entries = near.shape[0] * near.shape[1]
-        self.near = mi.Float(near.ravel().astype(np.float32))
-        self.chord = mi.Float(table.chord.ravel().astype(np.float32))
-        self.chi = mi.Color3f(*map(float, chi))
+        R = scene.droplets.radii.astype(np.float64)
+        near = near.reshape(-1, KAPPAS, BINS)                 # (entries, KAPPAS, BINS)
+        # the orders summed with each one's absorption exp(-chi r L), at radius nodes spanning
+        # the scene's droplets (log-spaced, read linearly): one table read instead of one per
+        # order and branch (26 reads of two tables: a quarter of a GT frame's time)
+        if chi.max() > 0 and R.max() > R.min() * (1 + 1e-6):
+            self.r_nodes = np.geomspace(R.min(), R.max(), RADIUS_NODES)
+        else:
+            self.r_nodes = np.array([R.max()])
+        chans = 3 if chi.max() > 0 else 1
+        att = np.exp(-chi[:chans, None, None, None] * self.r_nodes[None, :, None, None]
+                     * table.chord.reshape(1, 1, -1, BINS))      # (chans, nodes, entries, BINS)
+        summed = np.einsum("ekj,cqej->cqkj", near, att)
+        self.chans = chans
+        self.sum = mi.Float(summed.ravel().astype(np.float32))
         u = np.asarray(scene.sun.direction, np.float64)
         u /= np.linalg.norm(u)
         self.u = mi.Vector3f(*map(float, u))
         self.E = mi.Color3f(*(float(e) / math.pi for e in scene.sun.irradiance))
-        self.visibility = fault != "visibility"
         # the droplet a hit is on: shape id -> first ordinal, then the mesh's level groups
         ids, order, groups = lookups
         self.start, self.groups = mi.UInt32(ids), groups
@@ -551,7 +561,12 @@ class FarField:
         lift = R * (1 + offset_frac[order])
         self.C = mi.Point3f(*C.T.astype(np.float32))
         self.R = mi.Float(R.astype(np.float32))
-        self.pole = mi.Point3f(*(C - u * lift[:, None]).T.astype(np.float32))
+        pole = mi.Point3f(*(C - u * lift[:, None]).T.astype(np.float32))
+        # each droplet's pole toward the sun, traced once per scene: the same rays a path's
+        # vertex would trace (a per-vertex ray cast was most of this estimator's time)
+        self.shadows = fault != "visibility"
+        self.lit = [~sc.ray_test(mi.Ray3f(pole, -self.u)) for sc in mi_scenes]
+        dr.eval(self.lit)
 
     def ordinal(self, si, active):
         """The droplet ordinal of a droplet hit: its shape's first, plus, in the merged mesh,
@@ -565,8 +580,9 @@ class FarField:
             off = dr.select(prim >= face0, group_first + (prim - face0) // faces, off)
         return first + off
 
-    def radiance(self, scene, si, o, active):
-        """Radiance toward o, averaged over the disc of the droplet `si` entered from o."""
+    def radiance(self, which, si, o, active):
+        """Radiance toward o, averaged over the disc of the droplet `si` entered from o, in the
+        scene mi_scenes[which]."""
         dr, mi = self.dr, self.mi
         i = self.ordinal(si, active)
         c = dr.gather(mi.Point3f, self.C, i, active)
@@ -580,22 +596,27 @@ class FarField:
         y = dr.sqrt(dr.clip(r / dist, 0, 1)) * (KAPPAS - 1)
         k0 = mi.UInt32(dr.clip(dr.floor(y), 0, KAPPAS - 2))
         s = dr.clip(y - mi.Float(k0), 0, 1)
-        L = mi.Color3f(0)
-        for e in range(self.entries):
-            def at(k, j):
-                return dr.gather(mi.Float, self.near, (e * KAPPAS + k) * BINS + j, active)
-            f = ((at(k0, i0) * (1 - t) + at(k0, i1) * t) * (1 - s)
-                 + (at(k0 + 1, i0) * (1 - t) + at(k0 + 1, i1) * t) * s)
-            if self.absorbs:
-                chord = (dr.gather(mi.Float, self.chord, e * BINS + i0, active) * (1 - t)
-                         + dr.gather(mi.Float, self.chord, e * BINS + i1, active) * t)
-                L += f * dr.exp(-self.chi * (r * chord))
-            else:
-                L += f
-        if self.visibility:
-            lit = ~scene.ray_test(mi.Ray3f(dr.gather(mi.Point3f, self.pole, i, active),
-                                           -self.u), active)
-            L = dr.select(lit, L, 0)
+        nodes = len(self.r_nodes)
+        q0, w = mi.UInt32(0), mi.Float(0)
+        if nodes > 1:
+            z = (dr.log(r / float(self.r_nodes[0]))
+                 / float(math.log(self.r_nodes[-1] / self.r_nodes[0])) * (nodes - 1))
+            q0 = mi.UInt32(dr.clip(dr.floor(z), 0, nodes - 2))
+            w = dr.clip(z - mi.Float(q0), 0, 1)
+        q1 = dr.minimum(q0 + 1, nodes - 1)
+        out = []
+        for c in range(self.chans):
+            def at(q, k, j):
+                return dr.gather(mi.Float, self.sum, ((c * nodes + q) * KAPPAS + k) * BINS + j,
+                                 active)
+
+            def plane(q):
+                return ((at(q, k0, i0) * (1 - t) + at(q, k0, i1) * t) * (1 - s)
+                        + (at(q, k0 + 1, i0) * (1 - t) + at(q, k0 + 1, i1) * t) * s)
+            out.append(plane(q0) * (1 - w) + plane(q1) * w)
+        L = mi.Color3f(*out) if self.chans == 3 else mi.Color3f(out[0])
+        if self.shadows:
+            L = dr.select(dr.gather(mi.Bool, self.lit[which], i, active), L, 0)
         return dr.select(active, self.E * L, 0)
 
 
