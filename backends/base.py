@@ -137,6 +137,10 @@ class Backend:
         self.close()
         self.prepare(scene, settings)
 
+    def focus_on(self, scene: Scene) -> None:
+        """The scene whose droplets the scores will read, where the prepared one lacks them
+        (the null image is the same scene without its droplets). Default: ignored."""
+
     def extra_coverage(self):
         """Droplet coverage (H, W) when frames carry none; rendered after the timed frames."""
         return None

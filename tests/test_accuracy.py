@@ -60,11 +60,18 @@ def _render_seed(run, tmp_path, seed):
     return np.load(out / "image.npy")
 
 
+@pytest.fixture(scope="module")
+def run_1000(tmp_path_factory):
+    """One run of tire spray 10^3 (320x180, no split) for the tests that only score against it."""
+    return _run(tmp_path_factory.mktemp("run1000"), "1000", "320x180", "r", "--no-ablation")
+
+
 @pytest.mark.parametrize("particles", ["1000",       # denser sprays: the same checks, slow
                                        pytest.param("10000", marks=pytest.mark.slow),
                                        pytest.param("100000", marks=pytest.mark.slow)])
-def test_null_fails_a_second_reference_passes_a_shift_is_seen(particles, tmp_path):
-    run = _run(tmp_path, particles, "320x180", "r", "--no-ablation")
+def test_null_fails_a_second_reference_passes_a_shift_is_seen(particles, tmp_path, request):
+    run = (request.getfixturevalue("run_1000") if particles == "1000"
+           else _run(tmp_path, particles, "320x180", "r", "--no-ablation"))
     point = json.loads((run / "point.json").read_text())
     null_scores = point["null"]
     assert null_scores["per_droplet"]["median"] == pytest.approx(1.0)
@@ -226,10 +233,10 @@ def test_mom_far_from_the_mean_is_refused_as_the_reference():
     assert abs(gtref.mom_bias({**r, "median_of_means": mean * 0.99})) < gtref.MOM_MAX_BIAS
 
 
-def test_score_rejects_bad_images(tmp_path):
-    run = _run(tmp_path, "300", "64x36", "r", "--no-ablation")
+def test_score_rejects_bad_images(run_1000, tmp_path):
+    run = run_1000
     np.save(tmp_path / "small.npy", np.zeros((10, 10, 3)))
-    np.save(tmp_path / "nan.npy", np.full((36, 64, 3), np.nan))
+    np.save(tmp_path / "nan.npy", np.full((180, 320, 3), np.nan))
     for img in ("small.npy", "nan.npy", "missing.npy"):
         p = run_cli("score", run, tmp_path / img)
         assert p.returncode == 2 and p.stderr.count("\n") == 1, p.stderr

@@ -71,3 +71,30 @@ def test_a_focused_render_is_mitsubas_estimate_where_the_scores_read():
     assert 1.7 < far < 2.6, far
     seed1 = _render(scene, spp=32, seed=1)
     assert not np.array_equal(seed1, focused)             # the seed reaches the sampler
+
+
+def test_the_null_image_is_sampled_where_the_droplets_it_lacks_are(tmp_path):
+    """The null job renders the scene without droplets, and the scores read it where the
+    droplets are: it gets the scene's region (not spp everywhere), and its cache key follows
+    the droplets it was focused on."""
+    from harness.jobs import render
+    from scenes import io as scene_io
+    scene = generate("tire-spray", 200, 0, resolution=(128, 72))
+    other = generate("tire-spray", 200, 1, resolution=(128, 72))
+    want = int(focus.sample_counts(focus.region(scene), 8, 0.125).sum())
+    assert want < 8 * 128 * 72
+    records, keys = [], []
+    for i, sc in enumerate((scene, other)):
+        scene_io.freeze(sc, tmp_path / f"s{i}")
+        job = {"scene": str(tmp_path / f"s{i}" / scene_io.FROZEN), "scene_id": sc.id,
+               "backend": "mitsuba", "settings": {"spp": 8, "coverage_spp": 0},
+               "out": str(tmp_path / f"null{i}"), "droplets": "none", "use_cache": False}
+        records.append(render.run(job))
+        null, read = render._scene(job)
+        b = MitsubaBackend()
+        keys.append(render._cache_key({**job, "use_cache": True}, null, read, b,
+                                      b.settings(job["settings"])))
+    assert records[0]["scene"]["droplets"] == 0
+    assert records[0]["counts"]["samples"] == want
+    assert records[1]["counts"]["samples"] != want        # the other scene's region
+    assert keys[0] != keys[1]

@@ -113,6 +113,10 @@ class MitsubaBackend(Backend):
             bounce = mi.load_dict(self._scene_dict(occluders=False))
             self.mi_scene.integrator().bounce_scene = bounce
         self.sun_image = self._sun_glints(bounce) if self.nee else None
+        # loaded before the first frame: a scene loaded later adds instances to the registry
+        # that the next frame's kernel dispatches over, and that frame compiles again (1.2 s)
+        self.cov_scene = (mi.load_dict(self._scene_dict(coverage=True))
+                          if settings["coverage_spp"] and scene.count else None)
         self.load_ms = (time.perf_counter() - t) * 1e3
         self.frame_index = 0
         self.near = None                       # focus.region, made on the first render
@@ -180,6 +184,9 @@ class MitsubaBackend(Backend):
         c = focus.sample_counts(self.near, self.s["spp"], self.s["outside_share"])
         return None if (c == self.s["spp"]).all() else c
 
+    def focus_on(self, scene: Scene) -> None:
+        self.near = focus.region(scene)
+
     def reseed(self, scene: Scene, settings: dict) -> None:
         """Render further shards of the prepared scene: only sampling settings may change."""
         changed = {k for k in settings if settings[k] != self.s.get(k)} - set(self.RESEED_KEYS)
@@ -193,7 +200,10 @@ class MitsubaBackend(Backend):
     def render(self) -> Frame:
         seed = self.s["seed"] + self.frame_index * 1_000_003   # fresh noise per frame
         self.frame_index += 1
-        img, wall, compile_ms = self._render(self.mi_scene, seed, self.sample_counts())
+        counts = self.sample_counts()
+        img, wall, compile_ms = self._render(self.mi_scene, seed, counts)
+        self.counts["samples"] = int(counts.sum() if counts is not None else
+                                     self.s["spp"] * img.shape[0] * img.shape[1])
         if self.sun_image is not None:
             img[..., :3] += self.sun_image
         timings = {"compile": compile_ms, "render": max(wall - compile_ms, 0.0)}
@@ -216,8 +226,9 @@ class MitsubaBackend(Backend):
         s = dict(self.s)
         self.s = {**s, "spp": spp}
         try:
-            cov_scene = self.mi.load_dict(self._scene_dict(coverage=True))
-            img, _, _ = self._render(cov_scene, self.s["seed"])
+            if self.cov_scene is None:
+                self.cov_scene = self.mi.load_dict(self._scene_dict(coverage=True))
+            img, _, _ = self._render(self.cov_scene, self.s["seed"])
         finally:
             self.s = s
         return img[..., :3].mean(axis=-1)

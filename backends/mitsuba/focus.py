@@ -55,8 +55,7 @@ def region(scene: Scene, margin_px: float = MARGIN_PX) -> np.ndarray:
 
 def sample_counts(near: np.ndarray, spp: int, share: float) -> np.ndarray:
     """(H, W) samples per pixel: spp in the region `near`, max(1, round(share * spp))
-    elsewhere; spp everywhere where no droplet is in view (the null image: nothing to focus
-    on)."""
+    elsewhere; spp everywhere where no droplet is in view (nothing to focus on)."""
     if share >= 1 or not near.any():
         return np.full(near.shape, spp, np.int64)
     return np.where(near, spp, max(1, round(share * spp))).astype(np.int64)

@@ -28,16 +28,21 @@ def summarize(values) -> dict:
 
 
 def _scene(job):
-    """The job's frozen scene (scenes.io.freeze), checked against the id its run recorded;
-    job['droplets'] = 'none': the same scene without its droplets (the null image)."""
+    """The job's frozen scene (scenes.io.freeze), checked against the id its run recorded,
+    and the scene whose droplets the scores read: the same one, except for
+    job['droplets'] = 'none' (the null image: rendered without its droplets, read where they
+    were)."""
     scene = load_frozen(job["scene"], job.get("scene_id"))
     if job.get("droplets") == "none":
-        scene = dataclasses.replace(scene, droplets=Droplets(np.zeros((0, 3)), np.zeros(0)))
-    return scene
+        return dataclasses.replace(scene, droplets=Droplets(np.zeros((0, 3)),
+                                                            np.zeros(0))), scene
+    return scene, scene
 
 
-def _cache_key(job, scene, backend, settings):
+def _cache_key(job, scene, read, backend, settings):
     identity = backend.cache_identity(settings) if job.get("use_cache", True) else None
+    if identity and read is not scene:
+        identity = {**identity, "read_where": read.id}       # where its samples went
     return cache.key(scene, job["backend"], settings, identity) if identity else None
 
 
@@ -45,14 +50,14 @@ def run(job: dict) -> dict | list[dict]:
     """job: {'scene', 'scene_id', 'backend', 'settings', 'out'}; or 'shards' = [{'seed': s,
     'coverage_spp': c, 'out': dir}, ...] instead of 'out': several seeds of one scene after a
     single prepare (Backend.reseed), each an ordinary job folder and cache entry."""
-    scene = _scene(job)
+    scene, read = _scene(job)
     backend = load_backend(job["backend"])()
     shards = job["shards"] if "shards" in job else [{"out": job["out"]}]
     results, todo = {}, []
     for i, sh in enumerate(shards):
         st = backend.settings({**job.get("settings", {}),
                                **{k: sh[k] for k in ("seed", "coverage_spp") if k in sh}})
-        ckey = _cache_key(job, scene, backend, st)
+        ckey = _cache_key(job, scene, read, backend, st)
         if ckey and (hit := cache.lookup(ckey)):
             results[i] = cache.restore(hit, sh["out"])
         else:
@@ -60,6 +65,8 @@ def run(job: dict) -> dict | list[dict]:
     if todo:
         t0 = time.perf_counter()
         backend.prepare(scene, todo[0][2])
+        if read is not scene:
+            backend.focus_on(read)
         prepare_ms = (time.perf_counter() - t0) * 1e3
         try:
             for n, (i, out, st, ckey) in enumerate(todo):
