@@ -16,6 +16,8 @@ import numpy as np
 
 from scenes import Scene
 
+from . import arrays
+
 MARGIN_PX = 12            # FLIP's 10 px and SSIM's 5 + 2 px, with a pixel to spare
 MAX_LANES = 1 << 24       # samples traced at once (mi.render's wavefront is spp * pixels)
 
@@ -83,7 +85,7 @@ def render(mi, dr, mi_scene, counts: np.ndarray, seed: int) -> np.ndarray:
         chunk = pix[start:start + MAX_LANES]
         sampler = mi_scene.sensors()[0].sampler().clone()
         sampler.seed(dr.opaque(mi.UInt32, _pass_seed(seed, k)), chunk.size)
-        idx = mi.UInt32(chunk)
+        idx = arrays.flat(mi.UInt32, chunk, np.uint32)
         pos = mi.Vector2f(mi.Float(idx % w), mi.Float(idx // w)) + sampler.next_2d()
         ray, weight = sensor.sample_ray_differential(
             time=sensor.shutter_open(), sample1=0.0,

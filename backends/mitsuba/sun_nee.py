@@ -27,6 +27,8 @@ from functools import lru_cache
 
 import numpy as np
 
+from .arrays import columns, flat
+
 MAX_ORDER = 12              # chords traced; what is still inside after them is dropped
 MIN_ORDERS = 3              # orders carried at least (p = 0 ... 3) ...
 REMAINDER = 0.005           # ... and more until the energy left in the higher ones is below this
@@ -115,7 +117,7 @@ def _launch(mi, n, sun_radius, seed):
     d = np.stack([sin_g * np.cos(b), sin_g * np.sin(b), cos_g], 1)
     o = np.stack([rho * np.cos(a), rho * np.sin(a), np.full(n, -2.0)], 1)
     w = area / n * cos_g / cos_g.mean()
-    return mi.Ray3f(mi.Point3f(*o.T.astype(np.float32)), mi.Vector3f(*d.T.astype(np.float32))), w
+    return mi.Ray3f(columns(mi.Point3f, o), columns(mi.Vector3f, d)), w
 
 
 class _Bins:
@@ -393,15 +395,14 @@ def visible(mi, g: Glints, camera_pos, to_sun, camera_scene, sun_scene) -> np.nd
     o = g.exit + g.normal_exit * g.offset[:, None]
     to_cam = np.asarray(camera_pos, np.float64) - o
     dist = np.linalg.norm(to_cam, axis=1)
-    ray = mi.Ray3f(mi.Point3f(*o.T.astype(np.float32)),
-                   mi.Vector3f(*(to_cam / dist[:, None]).T.astype(np.float32)))
-    ray.maxt = mi.Float((dist * (1 - 1e-5)).astype(np.float32))
+    ray = mi.Ray3f(columns(mi.Point3f, o), columns(mi.Vector3f, to_cam / dist[:, None]))
+    ray.maxt = flat(mi.Float, dist * (1 - 1e-5))
     seen = ~np.array(camera_scene.ray_test(ray))
     if sun_scene is not None:
         s = g.entry + g.normal_entry * g.offset[:, None]
         sd = np.broadcast_to(np.asarray(to_sun, np.float32), s.shape)
-        lit = ~np.array(sun_scene.ray_test(mi.Ray3f(mi.Point3f(*s.T.astype(np.float32)),
-                                                    mi.Vector3f(*sd.T))))
+        lit = ~np.array(sun_scene.ray_test(mi.Ray3f(columns(mi.Point3f, s),
+                                                    columns(mi.Vector3f, sd))))
         seen &= lit & _chords_clear(mi, g, sun_scene)
     return seen
 
@@ -451,9 +452,8 @@ def _chords_clear(mi, g: Glints, scene) -> np.ndarray:
         ok = on & (ln > 0)
         if not ok.any():
             continue
-        ray = mi.Ray3f(mi.Point3f(*a[ok].T.astype(np.float32)),
-                       mi.Vector3f(*(d[ok] / ln[ok, None]).T.astype(np.float32)))
-        ray.maxt = mi.Float(ln[ok].astype(np.float32))
+        ray = mi.Ray3f(columns(mi.Point3f, a[ok]), columns(mi.Vector3f, d[ok] / ln[ok, None]))
+        ray.maxt = flat(mi.Float, ln[ok])
         hit[np.flatnonzero(ok)] |= np.array(scene.ray_test(ray))
     clear[idx] = ~hit
     return clear
@@ -548,20 +548,23 @@ class FarField:
                      * table.chord.reshape(1, 1, -1, BINS))      # (chans, nodes, entries, BINS)
         summed = np.einsum("ekj,cqej->cqkj", near, att)
         self.chans = chans
-        self.sum = mi.Float(summed.ravel().astype(np.float32))
+        self.sum = flat(mi.Float, summed)
         u = np.asarray(scene.sun.direction, np.float64)
         u /= np.linalg.norm(u)
         self.u = mi.Vector3f(*map(float, u))
         self.E = mi.Color3f(*(float(e) / math.pi for e in scene.sun.irradiance))
+        # in memory, not literals: a frame's kernel is then the same for every sun (and the
+        # first frame's the same as the next; literals here made the second frame compile again)
+        dr.make_opaque(self.u, self.E)
         # the droplet a hit is on: shape id -> first ordinal, then the mesh's level groups
         ids, order, groups = lookups
-        self.start, self.groups = mi.UInt32(ids), groups
+        self.start, self.groups = flat(mi.UInt32, ids, np.uint32), groups
         C = scene.droplets.centers.astype(np.float64)[order]
         R = scene.droplets.radii.astype(np.float64)[order]
         lift = R * (1 + offset_frac[order])
-        self.C = mi.Point3f(*C.T.astype(np.float32))
-        self.R = mi.Float(R.astype(np.float32))
-        pole = mi.Point3f(*(C - u * lift[:, None]).T.astype(np.float32))
+        self.C = columns(mi.Point3f, C)
+        self.R = flat(mi.Float, R)
+        pole = columns(mi.Point3f, C - u * lift[:, None])
         # each droplet's pole toward the sun, traced once per scene: the same rays a path's
         # vertex would trace (a per-vertex ray cast was most of this estimator's time)
         self.shadows = fault != "visibility"

@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from scenes import Scene
+from .arrays import flat
 from .environment import sun_envmap
 from .geometry import droplet_levels, droplet_mesh, icosphere
 
@@ -27,12 +28,12 @@ def mesh(mi, name, p, f, props, normals=None, uv=None):
     m = mi.Mesh(name, len(p), len(f), props=props, has_vertex_normals=normals is not None,
                 has_vertex_texcoords=uv is not None)
     params = mi.traverse(m)
-    params["vertex_positions"] = mi.Float(np.ascontiguousarray(p, np.float32).ravel())
-    params["faces"] = mi.UInt32(np.ascontiguousarray(f, np.uint32).ravel())
+    params["vertex_positions"] = flat(mi.Float, p)
+    params["faces"] = flat(mi.UInt32, f, np.uint32)
     if normals is not None:
-        params["vertex_normals"] = mi.Float(np.ascontiguousarray(normals, np.float32).ravel())
+        params["vertex_normals"] = flat(mi.Float, normals)
     if uv is not None:
-        params["vertex_texcoords"] = mi.Float(np.ascontiguousarray(uv, np.float32).ravel())
+        params["vertex_texcoords"] = flat(mi.Float, uv)
     params.update()
     return m
 
