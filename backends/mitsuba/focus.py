@@ -83,7 +83,7 @@ def render(mi, dr, mi_scene, counts: np.ndarray, seed: int) -> np.ndarray:
     acc = np.zeros((3, flat.size))
     for k, start in enumerate(range(0, pix.size, MAX_LANES)):
         chunk = pix[start:start + MAX_LANES]
-        sampler = mi_scene.sensors()[0].sampler().clone()
+        sampler = sensor.sampler().clone()
         sampler.seed(dr.opaque(mi.UInt32, _pass_seed(seed, k)), chunk.size)
         idx = arrays.flat(mi.UInt32, chunk, np.uint32)
         pos = mi.Vector2f(mi.Float(idx % w), mi.Float(idx // w)) + sampler.next_2d()
