@@ -1,6 +1,6 @@
 """The reference's samples where the droplet scores read it (backends/mitsuba/focus.py): the
-region holds every pixel the scores read, and there the focused render is the same estimate
-as mi.render's (same mean, same noise), with fewer samples elsewhere."""
+region holds every pixel the scores read, and there the focused render is mi.render's estimate
+(same mean) with less noise (stratified pixel positions), with fewer samples elsewhere."""
 import dataclasses as dc
 
 import numpy as np
@@ -50,27 +50,61 @@ def _render(scene, **s):
         b.close()
 
 
-def test_a_focused_render_is_mitsubas_estimate_where_the_scores_read():
-    """Against mi.render (outside_share 1) at the same spp: near the droplets the difference
-    has no mean and the spread two mi.render seeds have; elsewhere it is noisier (fewer
-    samples). A shifted or transposed pixel, a lost sample or a shared seed would fail it
-    (measured: a pixel's shift reads 2.9 and 3 % less light 2.0, against 0.97)."""
+def test_a_pixels_samples_are_stratified_and_each_is_uniform():
+    """pixel_offsets: the first 2^m samples of a pixel hold one point in every elementary
+    interval of area 2^-m (all five shapes at m = 6), and over many pixels and seeds each
+    sample's position is uniform and the two coordinates are uncorrelated."""
+    import drjit as dr
+    from backends.mitsuba import variants
+    mi = variants.load()
+    mi.set_variant(variants.select_variant("auto"))
+    n, pixels = 64, 512
+    pix = np.repeat(np.arange(pixels, dtype=np.uint32), n)
+    rank = np.tile(np.arange(n, dtype=np.uint32), pixels)
+    for seed in (0, 7):
+        o = focus.pixel_offsets(mi, dr, mi.UInt32(pix), mi.UInt32(rank), seed)
+        x = np.array(o.x, np.float64).reshape(pixels, n)
+        y = np.array(o.y, np.float64).reshape(pixels, n)
+        assert ((0 <= x) & (x < 1) & (0 <= y) & (y < 1)).all()
+        for a in range(7):                                 # 2^a x 2^(6-a) cells
+            cell = (x * 2 ** a).astype(int) * 2 ** (6 - a) + (y * 2 ** (6 - a)).astype(int)
+            assert all(len(np.unique(c)) == n for c in cell), a
+        for v in (x[:, 5], y[:, 5]):                       # one rank across pixels: uniform
+            counts = np.histogram(v, 8, (0, 1))[0]
+            assert abs(counts - pixels / 8).max() < 5 * np.sqrt(pixels / 8), counts
+        assert abs(np.corrcoef(x[:, 5], y[:, 5])[0, 1]) < 0.15
+        assert abs(np.corrcoef(x[:-1, 5], x[1:, 5])[0, 1]) < 0.15      # neighbouring pixels
+    assert not np.allclose(x, np.array(focus.pixel_offsets(
+        mi, dr, mi.UInt32(pix), mi.UInt32(rank), 1).x).reshape(pixels, n))   # seed reaches it
+
+
+def test_a_focused_render_is_mitsubas_estimate_with_less_noise_where_the_scores_read():
+    """Against mi.render (outside_share 1, independent pixel positions) at the same spp: near
+    the droplets the difference has no mean, and the focused render is less noisy (stratified
+    pixels): two focused seeds differ less than two mi.render seeds. Elsewhere it is noisier
+    (fewer samples). A shifted or transposed pixel, a lost sample or a shared seed would fail it
+    (measured before stratification: a pixel's shift read 2.9 and 3 % less light 2.0 on the
+    first ratio, which now reads 0.75; the mean's test catches a bias on its own)."""
     scene = generate("tire-spray", 200, 0, resolution=(128, 72))
     near = focus.region(scene)
     assert 0.05 < near.mean() < 0.9
-    focused = _render(scene, spp=32, seed=0)
+    f0, f1 = (_render(scene, spp=32, seed=s) for s in (0, 3))
     a, b = (_render(scene, spp=32, seed=s, outside_share=1.0) for s in (1, 2))
     y = lambda im: im.mean(axis=-1)                       # noqa: E731
-    d_fa, d_ab = y(focused) - y(a), y(a) - y(b)
+    d_fa, d_ab, d_ff = y(f0) - y(a), y(a) - y(b), y(f0) - y(f1)
     mad = lambda d, m: float(np.mean(np.abs(d[m])))        # noqa: E731 (robust to fireflies)
+    # independent noise: |f - a| / |a - b| = sqrt((v_f + v_a) / 2 v_a), in (0.71, 1] for v_f <= v_a
     ratio = mad(d_fa, near) / mad(d_ab, near)
-    assert 0.9 < ratio < 1.1, ratio                        # 3 % darker reads 2.0, a pixel's shift 2.9
+    assert 0.72 < ratio < 1.05, ratio
+    strat = mad(d_ff, near) / mad(d_ab, near)      # measured 0.30; unstratified reads ~1
+    assert strat < 0.6, strat
     assert abs(d_fa[near].mean()) < 4 * d_ab[near].std() / np.sqrt(near.sum()) + 1e-9
-    # 4 samples against 32: the spread of the difference grows by sqrt((1/4 + 1/32) / (2/32))
-    far = mad(d_fa, ~near) / mad(d_ab, ~near)
-    assert 1.7 < far < 2.6, far
-    seed1 = _render(scene, spp=32, seed=1)
-    assert not np.array_equal(seed1, focused)             # the seed reaches the sampler
+    # elsewhere 4 samples against 32 (stratified both, outside_share 0.999 is 32 everywhere):
+    # the spread grows by sqrt(8) where the pixel's noise is 1/N, more where it is edges'
+    g0, g1 = (_render(scene, spp=32, seed=s, outside_share=0.999) for s in (4, 5))
+    far = mad(d_ff, ~near) / mad(y(g0) - y(g1), ~near)
+    assert 2.4 < far < 6, far
+    assert not np.array_equal(f0, f1)                     # the seed reaches the sampler
 
 
 def test_the_null_image_is_sampled_where_the_droplets_it_lacks_are(tmp_path):

@@ -61,7 +61,8 @@ class MitsubaBackend(Backend):
                            "the orders' table", int, lo=1 << 12, hi=1 << 26),
         "outside_share": Option(0.125, "share of spp rendered at pixels farther than "
                                 f"{focus.MARGIN_PX} px from every droplet, which no droplet "
-                                "score reads (focus.py; 1 = every pixel at spp)", float,
+                                "score reads (focus.py; 1 = mi.render: every pixel at spp, "
+                                "pixel positions not stratified)", float,
                                 lo=1e-3, hi=1.0),
         "variant": Option("auto", "Mitsuba variant", str, choices=("auto",) + VARIANTS),
         "coverage_spp": Option(16, "spp of the droplet-coverage mask rendered with the first "
@@ -176,13 +177,13 @@ class MitsubaBackend(Backend):
     RESEED_KEYS = ("seed", "spp", "coverage_spp", "warmup", "frames")
 
     def sample_counts(self):
-        """Samples per pixel, or None where every pixel gets spp (mi.render)."""
+        """Samples per pixel (focus.render, stratified in the pixel), or None with
+        outside_share 1: Mitsuba's own mi.render, spp in every pixel (a cross-check)."""
         if self.s["outside_share"] >= 1:
             return None
         if self.near is None:
             self.near = focus.region(self.scene)
-        c = focus.sample_counts(self.near, self.s["spp"], self.s["outside_share"])
-        return None if (c == self.s["spp"]).all() else c
+        return focus.sample_counts(self.near, self.s["spp"], self.s["outside_share"])
 
     def focus_on(self, scene: Scene) -> None:
         self.near = focus.region(scene)

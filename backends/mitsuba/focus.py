@@ -73,20 +73,35 @@ def _pass_seed(seed: int, k: int) -> int:
     return int(x ^ (x >> 15))
 
 
+def pixel_offsets(mi, dr, pixel, rank, seed: int):
+    """Where in its pixel sample `rank` of pixel `pixel` goes: the 2-D Sobol points (0, 2)
+    sequence, digitally shifted per pixel and render by a hash of (pixel, seed). A pixel's
+    first 2^m samples then hold one point in every elementary interval of area 2^-m (a
+    droplet edge's coverage converges as N^-3/4 instead of N^-1/2), and each point alone is
+    uniform over the pixel, so the mean stays unbiased and shards of other seeds independent."""
+    # 16 rounds: at TEA's default 4, consecutive pixels' hashes correlate (0.44, measured)
+    s0, s1 = mi.sample_tea_32(pixel, dr.opaque(mi.UInt32, seed & 0xFFFFFFFF), 16)
+    return mi.Vector2f(mi.radical_inverse_2(rank, s0), mi.sobol_2(rank, s1))
+
+
 def render(mi, dr, mi_scene, counts: np.ndarray, seed: int) -> np.ndarray:
     """(H, W, 3) float32: the mean of counts[y, x] samples of each pixel through the scene's
-    integrator, with mi.render's primary rays and box filter (one pixel per sample)."""
+    integrator, with mi.render's primary rays and box filter (one pixel per sample), the
+    pixel positions stratified (pixel_offsets)."""
     h, w = counts.shape
     sensor, integ = mi_scene.sensors()[0], mi_scene.integrator()
     flat = counts.ravel()
     pix = np.repeat(np.arange(flat.size, dtype=np.uint32), flat)
+    rank = np.arange(pix.size, dtype=np.int64) - np.repeat(np.cumsum(flat) - flat, flat)
     acc = np.zeros((3, flat.size))
     for k, start in enumerate(range(0, pix.size, MAX_LANES)):
         chunk = pix[start:start + MAX_LANES]
         sampler = sensor.sampler().clone()
         sampler.seed(dr.opaque(mi.UInt32, _pass_seed(seed, k)), chunk.size)
         idx = arrays.flat(mi.UInt32, chunk, np.uint32)
-        pos = mi.Vector2f(mi.Float(idx % w), mi.Float(idx // w)) + sampler.next_2d()
+        j = arrays.flat(mi.UInt32, rank[start:start + MAX_LANES], np.uint32)
+        off = pixel_offsets(mi, dr, idx, j, seed)
+        pos = mi.Vector2f(mi.Float(idx % w), mi.Float(idx // w)) + off
         ray, weight = sensor.sample_ray_differential(
             time=sensor.shutter_open(), sample1=0.0,
             sample2=pos * mi.ScalarVector2f(1.0 / w, 1.0 / h), sample3=mi.Vector2f(0.5))

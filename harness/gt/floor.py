@@ -13,8 +13,9 @@ With only two renders (a fixed-spp GT: seed 0 the reference, seed 1 the check) t
 point, u = 2; then gamma = 0: D(1) = D(2) / 2, an underestimate of the defect where D
 saturates.
 
-Validated against much longer references (tests/test_accuracy.py): one large droplet and tire
-spray 10^3 without the sun, within 0.01. Not valid where sub-pixel sun glints dominate the
+Validated against much longer references (tests/test_accuracy.py): tire spray 10^3 without
+the sun within 0.01; one large droplet optimistic by 0.008-0.011 (the mean of 8 GTs of 8
+shards: one GT's score is a draw that spreads 0.01 about it). Not valid where sub-pixel sun glints dominate the
 noise (tire spray with the sun): there D grows again with spp (each extra sample may catch a
 glint that saturates the tone map) until glints resolve, so no fit to a few shards
 extrapolates, and no longer reference stands in for the truth either (measured: a 128-spp GT
