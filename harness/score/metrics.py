@@ -21,7 +21,8 @@ def droplet_mask(coverage: np.ndarray, dilate_px: int = 2) -> np.ndarray:
 def ssim(a_lin, b_lin, mask=None, exposure: float = EXPOSURE):
     """(full-frame SSIM, droplet-region SSIM or None, SSIM map) on the shared tone map."""
     from skimage.metrics import structural_similarity
-    a, b = tonemap(a_lin, exposure), tonemap(b_lin, exposure)
+    # float32: half the time of float64 (its 5 Gaussian filters a channel), SSIM within 1e-6
+    a, b = (tonemap(x, exposure).astype(np.float32) for x in (a_lin, b_lin))
     full, smap = structural_similarity(a, b, full=True, **SSIM_ARGS)
     smap = smap.mean(axis=-1)
     region = float(smap[mask].mean()) if mask is not None and mask.any() else None
