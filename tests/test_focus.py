@@ -52,7 +52,7 @@ def _render(scene, **s):
 
 def test_a_pixels_samples_are_stratified_and_each_is_uniform():
     """pixel_offsets: the first 2^m samples of a pixel hold one point in every elementary
-    interval of area 2^-m (all five shapes at m = 6), and over many pixels and seeds each
+    interval of area 2^-m (all seven shapes at m = 6), and over many pixels and seeds each
     sample's position is uniform and the two coordinates are uncorrelated."""
     import drjit as dr
     from backends.mitsuba import variants

@@ -15,10 +15,10 @@ saturates.
 
 Validated against much longer references (tests/test_accuracy.py): tire spray 10^3 without
 the sun within 0.01; one large droplet optimistic by 0.008-0.011 (the mean of 8 GTs of 8
-shards: one GT's score is a draw that spreads 0.01 about it). Not valid where sub-pixel sun glints dominate the
-noise (tire spray with the sun): there D grows again with spp (each extra sample may catch a
-glint that saturates the tone map) until glints resolve, so no fit to a few shards
-extrapolates, and no longer reference stands in for the truth either (measured: a 128-spp GT
+shards: one GT's score is a draw that spreads 0.01 about it). Not valid where sub-pixel sun
+glints dominate the noise (tire spray with the sun): there D grows again with spp (each extra
+sample may catch a glint that saturates the tone map) until glints resolve, so no fit to a
+few shards extrapolates, and no longer reference stands in for the truth either (measured: a 128-spp GT
 against a 1152-spp one scored 0.951, predicted 0.985; two GTs of 1024, 2048, 4096 and 8192 spp
 of tire spray 10^4 agreed at 0.870, 0.854, 0.843 and 0.837). A GT of shards says so: `converges` is
 False where the defect does not fall as its groups hold more samples; the floor, and every
