@@ -60,6 +60,14 @@ def run_cli(*args, cwd=None):
                           capture_output=True, text=True, cwd=cwd)
 
 
+def mitsuba():
+    """The mitsuba module with the variant a GT would render in ('auto') set."""
+    from backends.mitsuba import variants
+    mi = variants.load()
+    mi.set_variant(variants.select_variant("auto"))
+    return mi
+
+
 def frozen(folder, arg="hard-cases:grazing-sun", particles=None, seed=None, resolution=None):
     """A job's scene reference: the scene frozen into folder, as a run does it."""
     from pathlib import Path

@@ -112,28 +112,29 @@ def test_floor_predicts_the_score_against_a_much_longer_reference(tmp_path):
     below their floors here (0.008 over 8 other seed sets, unstratified alike), so the bound
     is 0.015, and 0.01 for FLIP."""
     ref = frozen(tmp_path / "scene", "hard-cases:close-corner", None, 0, (64, 36))
-    sets = 8
+    per, sets = 8, 8                                # shards a GT, GTs
     jobs = [cv.shard_job(ref, SHARD, 1000 + i, 8, tmp_path / "s",
-                         coverage=i == 0) for i in range(8 * sets + 128)]
+                         coverage=i == 0) for i in range(per * sets + 128)]
     dirs = cv.run_shards(jobs)
     shards = cv.load(dirs)
     cov = np.load(Path(dirs[0]) / "coverage.npy")
-    long = shards[8 * sets:].mean(axis=0)
+    long = shards[per * sets:].mean(axis=0)
     gap = {"ssim_cov": [], "flip_cov": []}
     for k in range(sets):
-        test = shards[8 * k:8 * k + 8]
+        test = shards[per * k:per * (k + 1)]
         pred = floormod.predicted_floor(test, cov)
         meas = dm.region_scores(test.mean(axis=0), long, cov)
         # against the long reference the test GT also meets that one's (16x smaller) noise
-        vs_long = {m: floormod.defect(pred["fit"][m], 1 / 8 + 1 / 128)
+        vs_long = {m: floormod.defect(pred["fit"][m], 1 / per + 1 / 128)
                    for m in ("ssim_cov", "flip_cov")}
         gap["ssim_cov"].append(meas["ssim_cov"] - (1 - vs_long["ssim_cov"]))
         gap["flip_cov"].append(meas["flip_cov"] - vs_long["flip_cov"])
     assert abs(np.mean(gap["ssim_cov"])) < 0.015, gap["ssim_cov"]
     assert abs(np.mean(gap["flip_cov"])) < 0.01, gap["flip_cov"]
     assert max(map(abs, gap["ssim_cov"])) < 0.04, gap["ssim_cov"]   # no draw far off
+    # the last GT: the half-against-half floor it replaced was pessimistic
     half = dm.region_scores(test[0::2].mean(axis=0), test[1::2].mean(axis=0), cov)
-    assert meas["ssim_cov"] - half["ssim_cov"] > 0.05          # the old floor was pessimistic
+    assert meas["ssim_cov"] - half["ssim_cov"] > 0.05
 
 
 @pytest.mark.slow

@@ -55,9 +55,8 @@ def test_a_pixels_samples_are_stratified_and_each_is_uniform():
     interval of area 2^-m (all seven shapes at m = 6), and over many pixels and seeds each
     sample's position is uniform and the two coordinates are uncorrelated."""
     import drjit as dr
-    from backends.mitsuba import variants
-    mi = variants.load()
-    mi.set_variant(variants.select_variant("auto"))
+    from tests.conftest import mitsuba
+    mi = mitsuba()
     n, pixels = 64, 512
     pix = np.repeat(np.arange(pixels, dtype=np.uint32), n)
     rank = np.tile(np.arange(n, dtype=np.uint32), pixels)

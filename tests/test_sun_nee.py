@@ -12,24 +12,19 @@ import pytest
 
 from scenes.model import Box, Camera, Checker, Droplets, Environment, Material, Scene, Sun
 from tests import sphere_optics as so
-from tests.conftest import SMALL_SUN_TABLE
+from tests.conftest import SMALL_SUN_TABLE, mitsuba
 
 pytestmark = pytest.mark.mitsuba
 
 N = 1.333
 
 
-def _mi():
-    from backends.mitsuba import variants
-    mi = variants.load()
-    mi.set_variant(variants.select_variant("auto"))
-    return mi
 
 
 def _table(alpha, polarised, rays=1 << 18):
     from backends.mitsuba import sun_nee, translate
     bsdf = translate.droplet_bsdf(Material(roughness=alpha))
-    return sun_nee.measure(_mi(), json.dumps(bsdf, sort_keys=True), N, math.radians(0.25),
+    return sun_nee.measure(mitsuba(), json.dumps(bsdf, sort_keys=True), N, math.radians(0.25),
                            polarised, rays)
 
 
