@@ -30,6 +30,20 @@ def test_the_region_holds_every_pixel_a_droplet_score_reads(arg):
     assert set(np.unique(spp)) == {8, 64} and (spp[near] == 64).all()
 
 
+def test_the_disc_dilation_is_the_distance_transforms():
+    """focus.dilate (numpy only) against scipy's Euclidean distance transform, on random
+    masks and radii, whole and fractional, up to wider than the mask."""
+    from scipy.ndimage import distance_transform_edt
+    rng = np.random.default_rng(0)
+    for _ in range(300):
+        h, w = rng.integers(1, 50, 2)
+        mask = rng.random((h, w)) < rng.choice([0.002, 0.02, 0.2])
+        mask[rng.integers(h), rng.integers(w)] = True
+        radius = float(rng.choice([0, 0.5, 1, 1.5, 2.9, 7.07, 12, 12.5, 60]))
+        want = distance_transform_edt(~mask) <= radius
+        assert np.array_equal(focus.dilate(mask, radius), want), (h, w, radius)
+
+
 def test_no_droplet_in_view_or_one_at_the_eye_gets_spp_everywhere():
     scene = generate("tire-spray", 100, 0, resolution=(64, 36))
     empty = dc.replace(scene, droplets=Droplets(np.zeros((0, 3)), np.zeros(0)))

@@ -51,8 +51,34 @@ def region(scene: Scene, margin_px: float = MARGIN_PX) -> np.ndarray:
     boxes = diff.cumsum(0).cumsum(1)[:h, :w] > 0
     if not boxes.any():
         return out
-    from scipy.ndimage import distance_transform_edt
-    return distance_transform_edt(~boxes) <= margin_px
+    return dilate(boxes, margin_px)
+
+
+def dilate(mask: np.ndarray, radius: float) -> np.ndarray:
+    """(H, W) bool: pixels whose centre is within `radius` of some True pixel's centre, the
+    same set as scipy's distance_transform_edt(~mask) <= radius (a test holds them equal),
+    without importing scipy.ndimage (0.46 s, paid by every GT process): the mask dilated by
+    the disc, as one horizontal dilation per row offset of the disc."""
+    h, w = mask.shape
+    r = int(math.floor(radius))
+    out = np.zeros_like(mask)
+    csum = np.zeros((h, w + 2 * r + 1), np.int32)     # row prefix sums, r columns of padding
+    np.cumsum(mask, axis=1, out=csum[:, r + 1:r + 1 + w])
+    csum[:, r + 1 + w:] = csum[:, r + w:r + 1 + w]
+    wide = {}
+    for dy in range(-r, r + 1):
+        # the widest dx with hypot(dx, dy) <= radius (as the transform computes it, in float64)
+        k = next(k for k in range(r, -2, -1) if k < 0 or math.sqrt(k * k + dy * dy) <= radius)
+        if k < 0 or abs(dy) >= h:
+            continue
+        if k not in wide:           # a True pixel within k columns: a window sum over 2k + 1
+            wide[k] = csum[:, r + 1 + k:r + 1 + k + w] - csum[:, r - k:r - k + w] > 0
+        src = wide[k]
+        if dy >= 0:
+            out[dy:] |= src[:h - dy]
+        else:
+            out[:h + dy] |= src[-dy:]
+    return out
 
 
 def sample_counts(near: np.ndarray, spp: int, share: float) -> np.ndarray:
