@@ -106,22 +106,41 @@ def _scene(theta_deg, shadowed=False):
                  material=Material(roughness=0.1, absorption=(2.0, 1.0, 0.5)))
 
 
-def _droplet_light(img, scene):
-    """Each droplet's light: its image within 1.25 radii of its projected centre."""
+def _discs(scene, grow=1.25):
+    """(droplets, H, W) bool: each droplet's pixels within `grow` radii of its centre."""
     pix = scene.camera.project(scene.droplets.centers)
     rpx = scene.droplets.radii * scene.camera.px_scale / pix[:, 2]
     y, x = np.mgrid[:RES, :RES] + 0.5
-    lum = img.sum(-1)
-    return np.array([lum[(x - px) ** 2 + (y - py) ** 2 <= (1.25 * r) ** 2].sum()
+    return np.array([(x - px) ** 2 + (y - py) ** 2 <= (grow * r) ** 2
                      for (px, py, _), r in zip(pix, rpx)])
 
 
-def _render(scene, **st):
+def _droplet_light(img, scene):
+    """Each droplet's light: its image within 1.25 radii of its projected centre."""
+    lum = img.sum(-1)
+    return np.array([lum[d].sum() for d in _discs(scene)])
+
+
+def _render(scene, reads=None, seeds=None, **st):
+    """reads: (H, W) the pixels a brute force is read at, which get its spp (the rest 1/64 of
+    it: focus.py, each pixel's estimate unbiased) instead of the GT's focus region (12 px
+    around each droplet, here nearly the frame): a third less time. seeds: a list of images,
+    one per seed, after one prepare."""
     from backends.mitsuba.backend import MitsubaBackend
     b = MitsubaBackend()
-    b.prepare(scene, b.settings({"coverage_spp": 0, "geometry": "exact", **st}))
+    st = b.settings({"coverage_spp": 0, "geometry": "exact", **st,
+                     **({"outside_share": 1 / 64} if reads is not None else {})})
+    b.prepare(scene, st)
+    if reads is not None:
+        b.near = reads
     try:
-        return b.render().image
+        if seeds is None:
+            return b.render().image
+        out = []
+        for k in seeds:
+            b.reseed(scene, {**st, "seed": k})
+            out.append(b.render().image)
+        return out
     finally:
         b.close()
 
@@ -129,10 +148,9 @@ def _render(scene, **st):
 def _nee_in_subprocess(theta, shadowed, fault):
     """sun = nee with a planted fault (DROPBENCH_SUN_FAULT) in a process of its own."""
     code = ("import json, sys; sys.path.insert(0, '.');"
-            "from tests.test_sun_nee import _scene, _render, _droplet_light;"
+            "from tests.test_sun_nee import _scene, _nee;"
             f"s = _scene({theta}, {shadowed!r});"
-            "print(json.dumps(_droplet_light(_render(s, sun='nee', spp=64, "
-            "sun_polarisation='rgb'), s).tolist()))")
+            "print(json.dumps(_nee(s).tolist()))")
     env = {**os.environ, "DROPBENCH_SUN_FAULT": fault}
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
                        cwd=os.path.dirname(os.path.dirname(__file__)))
@@ -140,14 +158,28 @@ def _nee_in_subprocess(theta, shadowed, fault):
     return np.array(json.loads(p.stdout.strip().splitlines()[-1]))
 
 
+NEE_SEEDS = 4      # the estimator's own noise (its path-traced part) enters the interval
+
+
+def _nee(scene):
+    """(NEE_SEEDS, droplets): each droplet's light, sun = nee at 64 spp, one row per seed."""
+    return np.array([_droplet_light(img, scene) for img in
+                     _render(scene, seeds=range(NEE_SEEDS), sun="nee", spp=64,
+                             sun_polarisation="rgb")])
+
+
 def _agrees(nee, runs):
-    """Within 3 % of the brute force's mean, or inside its 95 % interval (seeds), or both
-    below 1 % of the frame's brightest droplet (a shadowed one)."""
-    runs = np.asarray(runs)
+    """nee: one estimate per row (seeds), runs: the brute force's. Their means within 3 % of
+    the brute force's, or inside the 95 % interval of the difference of the two means (seeds;
+    a single estimate adds no variance), or both below 1 % of the frame's brightest droplet (a
+    shadowed one)."""
+    runs, nee = np.asarray(runs), np.atleast_2d(nee)
     mean = runs.mean(0)
-    half = 1.96 * runs.std(0, ddof=1) / math.sqrt(len(runs))
-    tol = np.maximum(np.maximum(0.03 * mean, half), 0.01 * mean.max())
-    return np.abs(nee - mean) <= tol, mean
+    var = runs.var(0, ddof=1) / len(runs)
+    if len(nee) > 1:
+        var = var + nee.var(0, ddof=1) / len(nee)
+    tol = np.maximum(np.maximum(0.03 * mean, 1.96 * np.sqrt(var)), 0.01 * mean.max())
+    return np.abs(nee.mean(0) - mean) <= tol, mean
 
 
 # scattering angles: p = 1 dominates at 40, p = 0 at 100, the primary bow at 142; the
@@ -160,15 +192,16 @@ def brute_force():
     out = {}
     for theta, shadowed in CASES:
         s = _scene(theta, shadowed)
-        out[theta] = [_droplet_light(_render(s, sun="pathtraced", spp=4096, seed=k), s)
-                      for k in range(6)]
+        out[theta] = [_droplet_light(img, s) for img in
+                      _render(s, _discs(s, 1.5).any(axis=0), seeds=range(6), sun="pathtraced",
+                              spp=4096)]
     return out
 
 
 @pytest.mark.parametrize("theta,shadowed", CASES)
 def test_nee_agrees_with_brute_force_per_droplet(theta, shadowed, brute_force):
     s = _scene(theta, shadowed)
-    nee = _droplet_light(_render(s, sun="nee", spp=64, sun_polarisation="rgb"), s)
+    nee = _nee(s)
     ok, mean = _agrees(nee, brute_force[theta])
     assert ok.all(), (nee, mean)
     if shadowed == "cut":                         # the slab does take most of its light
@@ -243,20 +276,26 @@ def _lens_scene():
                  material=Material(roughness=0.2, absorption=(2.0, 1.0, 0.5)))
 
 
-def _lens_light(img):
+def _lens_disc(radius_px=0.98 * LENS_PX):
     y, x = np.mgrid[:RES, :RES] + 0.5
-    return img.sum(-1)[(x - RES / 2) ** 2 + (y - RES / 2) ** 2 <= (0.98 * LENS_PX) ** 2].sum()
+    return (x - RES / 2) ** 2 + (y - RES / 2) ** 2 <= radius_px ** 2
+
+
+def _lens_light(img):
+    return img.sum(-1)[_lens_disc()].sum()
 
 
 @pytest.fixture(scope="module")
 def lens_brute_force():
-    s = _lens_scene()
-    return [[_lens_light(_render(s, sun="pathtraced", spp=4096, seed=k))] for k in range(8)]
+    s, reads = _lens_scene(), _lens_disc(LENS_PX + 1)
+    return [[_lens_light(img)] for img in
+            _render(s, reads, seeds=range(8), sun="pathtraced", spp=4096)]
 
 
 def test_a_glint_seen_in_another_droplet_agrees_with_brute_force(lens_brute_force):
     s = _lens_scene()
-    nee = _lens_light(_render(s, sun="nee", spp=512, sun_polarisation="rgb",
+    nee = _lens_light(_render(s, _lens_disc(LENS_PX + 1), sun="nee", spp=512,
+                              sun_polarisation="rgb",
                               sun_rays=LENS_RAYS))
     ok, mean = _agrees(np.array([nee]), lens_brute_force)
     assert ok.all(), (nee, mean)
@@ -266,7 +305,8 @@ def test_a_glint_seen_in_another_droplet_agrees_with_brute_force(lens_brute_forc
 def test_a_planted_fault_fails_the_lens_check(fault, lens_brute_force, monkeypatch):
     # read when the backend prepares (its table's cache key too): in process, no new table
     monkeypatch.setenv("DROPBENCH_SUN_FAULT", fault)
-    nee = _lens_light(_render(_lens_scene(), sun="nee", spp=512, sun_polarisation="rgb",
+    nee = _lens_light(_render(_lens_scene(), _lens_disc(LENS_PX + 1), sun="nee", spp=512,
+                              sun_polarisation="rgb",
                                sun_rays=LENS_RAYS))
     ok, _ = _agrees(np.array([nee]), lens_brute_force)
     assert not ok.all()
