@@ -1,6 +1,7 @@
 """The scene a user writes is the scene rendered: every field of a scene file, edited, changes
 the render through `render`, `run`, `sweep` and `gt`; runs record and render one frozen copy."""
 import json
+import signal
 import tomllib
 
 import numpy as np
@@ -114,6 +115,22 @@ def _render(scene_file, out, backend="gl-impostor", *extra):
     return np.load(out / "image.npy"), json.loads((out / "run.json").read_text())
 
 
+def _render_here(scene_file, out):
+    """`dropbench render` in this process: its parser and command, without a new interpreter
+    (and backend probe) for each of the 37 fields (1 s each). The other tests here, and the
+    base render the fields are compared with, run the installed CLI."""
+    from harness import cli
+    sigterm = signal.getsignal(signal.SIGTERM)        # main() installs its own
+    try:
+        with pytest.raises(SystemExit) as e:
+            cli.main(["render", str(scene_file), "--backend", "gl-impostor", "--out", str(out),
+                      *FAST])
+    finally:
+        signal.signal(signal.SIGTERM, sigterm)
+    assert e.value.code == 0
+    return np.load(out / "image.npy"), json.loads((out / "run.json").read_text())
+
+
 @pytest.fixture(scope="module")
 def base_render(base_file, tmp_path_factory):
     return _render(base_file, tmp_path_factory.mktemp("base") / "r")
@@ -131,7 +148,7 @@ def test_file_droplets_without_a_source_render(base_file, base_render):
 def test_every_field_changes_the_render(field, base_file, base_render, tmp_path):
     edit = _other_droplets if field == "droplets.file" else EDITS[field]
     f = _edited(base_file, tmp_path, edit)
-    img, rec = _render(f, tmp_path / "r")
+    img, rec = _render_here(f, tmp_path / "r")
     scene = io.load(f)
     assert rec["scene"]["id"] == scene.id != base_render[1]["scene"]["id"]
     if field == "name":                          # a name is not an image, but it is recorded
