@@ -60,6 +60,27 @@ def run_cli(*args, cwd=None):
                           capture_output=True, text=True, cwd=cwd)
 
 
+def run_cli_here(*args):
+    """The CLI's main() in this process (its parser and commands, no new interpreter: 0.4 s
+    less a call), for the many calls that stop before any work or render in process anyway;
+    returns CompletedProcess. An exception main() does not handle propagates (a traceback)."""
+    import contextlib
+    import io
+    import signal
+    from harness import cli
+    out, err = io.StringIO(), io.StringIO()
+    sigterm = signal.getsignal(signal.SIGTERM)          # main() installs its own
+    code = 0
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            cli.main([str(a) for a in args])
+    except SystemExit as e:
+        code = e.code if isinstance(e.code, int) else int(e.code is not None)
+    finally:
+        signal.signal(signal.SIGTERM, sigterm)
+    return subprocess.CompletedProcess(args, code, out.getvalue(), err.getvalue())
+
+
 def mitsuba():
     """The mitsuba module with the variant a GT would render in ('auto') set."""
     from backends.mitsuba import variants

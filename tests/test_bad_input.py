@@ -9,7 +9,7 @@ import tomli_w
 from hypothesis import HealthCheck, event, example, given, settings, strategies as st
 
 from scenes import InputError, io
-from tests.conftest import run_cli
+from tests.conftest import run_cli, run_cli_here
 
 TINY = ["--particles", "50", "--resolution", "32x18"]
 GOOD = {"camera": {"position": [0, 1, 3], "target": [0, 0.8, 0], "resolution": [32, 18]},
@@ -181,7 +181,7 @@ def test_bad_cli_value_fails_before_work(args, tmp_path):
             else a for a in args]
     if args[0] in ("run", "sweep", "gt", "knobs"):
         args += ["--results", str(tmp_path / "results")]
-    p = run_cli(*args)
+    p = run_cli_here(*args)      # in process; the tests below and the property test spawn it
     assert p.returncode == 2, (p.returncode, p.stderr[-2000:])
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: "), p.stderr

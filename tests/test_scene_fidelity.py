@@ -1,7 +1,6 @@
 """The scene a user writes is the scene rendered: every field of a scene file, edited, changes
 the render through `render`, `run`, `sweep` and `gt`; runs record and render one frozen copy."""
 import json
-import signal
 import tomllib
 
 import numpy as np
@@ -10,7 +9,7 @@ import tomli_w
 
 from scenes import Box, Camera, Cylinder, Droplets, Plane, Scene, Sun, io
 from scenes.model import Checker
-from tests.conftest import SMALL_SUN_TABLE, run_cli
+from tests.conftest import SMALL_SUN_TABLE, run_cli, run_cli_here
 
 FAST = ["--set", "warmup=0", "--set", "frames=1"]
 
@@ -119,15 +118,8 @@ def _render_here(scene_file, out):
     """`dropbench render` in this process: its parser and command, without a new interpreter
     (and backend probe) for each of the 37 fields (1 s each). The other tests here, and the
     base render the fields are compared with, run the installed CLI."""
-    from harness import cli
-    sigterm = signal.getsignal(signal.SIGTERM)        # main() installs its own
-    try:
-        with pytest.raises(SystemExit) as e:
-            cli.main(["render", str(scene_file), "--backend", "gl-impostor", "--out", str(out),
-                      *FAST])
-    finally:
-        signal.signal(signal.SIGTERM, sigterm)
-    assert e.value.code == 0
+    p = run_cli_here("render", scene_file, "--backend", "gl-impostor", "--out", out, *FAST)
+    assert p.returncode == 0, p.stderr
     return np.load(out / "image.npy"), json.loads((out / "run.json").read_text())
 
 
