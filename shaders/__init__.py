@@ -6,6 +6,7 @@ rewrites it. (The source-string number of `#line L N` would be the standard way,
 22.3 drops it from semantic errors.)"""
 from __future__ import annotations
 
+import functools
 import re
 from pathlib import Path
 
@@ -17,10 +18,15 @@ STRIDE = 10000
 _LOCATION = re.compile(r"^(\d+)(?::(\d+)\(\d+\)|\((\d+)\))", re.M)
 
 
+def _paths() -> list[Path]:
+    return sorted((p for p in DIR.iterdir() if p.suffix in
+                   {".glsl", ".vert", ".frag", ".geom", ".tesc", ".tese", ".comp"}),
+                  key=lambda p: p.name)
+
+
 def files() -> list[str]:
     """Every shader file, in source-number order."""
-    return sorted(p.name for p in DIR.iterdir() if p.suffix in
-                  {".glsl", ".vert", ".frag", ".geom", ".tesc", ".tese", ".comp"})
+    return [p.name for p in _paths()]
 
 
 def _expand(name: str, seen: set) -> str:
@@ -51,7 +57,16 @@ def source(name: str, defines: dict | None = None) -> str:
         if v is False or v is None:
             continue
         head.append(f"#define {k}" + ("" if v is True else f" {v}"))
-    return "\n".join(head) + "\n" + _expand(name, set())
+    stamp = tuple((p.name, p.stat().st_mtime_ns, p.stat().st_size) for p in _paths())
+    return "\n".join(head) + "\n" + _expanded(DIR, name, stamp)
+
+
+@functools.lru_cache(maxsize=256)
+def _expanded(folder: Path, name: str, stamp: tuple) -> str:
+    # keyed by every file's name, mtime and size: an edited, added or removed file expands
+    # again (a GL prepare expands its sources 20-odd times; reading and matching them each
+    # time was 0.2 s of a 0.6 s prepare)
+    return _expand(name, set())
 
 
 def explain(log: str) -> str:

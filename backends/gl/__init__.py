@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import functools
 import hashlib
 import math
 import os
@@ -83,12 +84,21 @@ def compute(ctx, name, defines=None):
     return prog
 
 
+def _words(prog) -> set:
+    """The identifiers in a program's source (searched once: a regex per uniform and program
+    over the expanded source was a quarter of a GL prepare)."""
+    if "words" not in prog.extra:
+        prog.extra["words"] = set(re.findall(r"\w+", prog.extra["source"]))
+    return prog.extra["words"]
+
+
 def set_uniforms(progs, values: dict):
     """Set uniforms on one program or on a group sharing them. A name declared by none of
     the group's sources is a mistake (KeyError); one declared but optimised out is skipped."""
     progs = progs if isinstance(progs, (list, tuple)) else [progs]
     for k in values:
-        if not any(re.search(rf"\b{k}\b", p.extra["source"]) for p in progs):
+        if not any(k in _words(p) if k.isidentifier() else
+                   re.search(rf"\b{k}\b", p.extra["source"]) for p in progs):
             raise KeyError(f"no program of {[p.extra['files'] for p in progs]} declares {k}")
     for prog in progs:
         for k, v in values.items():
@@ -143,6 +153,15 @@ class Timer:
         self.t = t
 
 
+@functools.lru_cache(maxsize=4)
+def _cubemap(env, n):
+    """The environment's cubemap bake and its digest, once per process and environment (a
+    prepare took 0.1 s for it; tests and sweeps prepare one scene many times)."""
+    cube = np.ascontiguousarray(envmod.bake_cubemap(env, n))
+    cube.flags.writeable = False
+    return cube, hashlib.sha256(cube.tobytes()).hexdigest()
+
+
 class OpaqueScene:
     """Occluders (unlit, textured) and the environment, drawn into colour + depth textures:
     the background droplets occlude and culling tests against."""
@@ -157,9 +176,8 @@ class OpaqueScene:
         self.brightest = 0.0      # the brightest radiance anything behind a droplet can show
         if self.has_env:
             n = envmod.CUBE_SIZE
-            cube = envmod.bake_cubemap(env, n)
+            cube, self.env_digest = _cubemap(env, n)
             self.brightest = float(cube.max())
-            self.env_digest = hashlib.sha256(np.ascontiguousarray(cube).tobytes()).hexdigest()
             self.env_tex = ctx.texture_cube((n, n), 3, dtype="f4",
                                             data=np.ascontiguousarray(cube).tobytes())
             self.env_tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
