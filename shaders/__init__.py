@@ -57,7 +57,7 @@ def source(name: str, defines: dict | None = None) -> str:
         if v is False or v is None:
             continue
         head.append(f"#define {k}" + ("" if v is True else f" {v}"))
-    stamp = tuple((p.name, p.stat().st_mtime_ns, p.stat().st_size) for p in _paths())
+    stamp = tuple((p.name, st.st_mtime_ns, st.st_size) for p in _paths() for st in [p.stat()])
     return "\n".join(head) + "\n" + _expanded(DIR, name, stamp)
 
 

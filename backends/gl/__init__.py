@@ -84,12 +84,15 @@ def compute(ctx, name, defines=None):
     return prog
 
 
-def _words(prog) -> set:
-    """The identifiers in a program's source (searched once: a regex per uniform and program
-    over the expanded source was a quarter of a GL prepare)."""
-    if "words" not in prog.extra:
-        prog.extra["words"] = set(re.findall(r"\w+", prog.extra["source"]))
-    return prog.extra["words"]
+def _words(prog) -> frozenset:
+    return _identifiers(prog.extra["source"])
+
+
+@functools.lru_cache(maxsize=64)
+def _identifiers(source: str) -> frozenset:
+    """The identifiers in a program's source, found once per source text (a regex per uniform
+    and program over the expanded source was a quarter of a GL prepare)."""
+    return frozenset(re.findall(r"\w+", source))
 
 
 def set_uniforms(progs, values: dict):
