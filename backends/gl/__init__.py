@@ -84,10 +84,6 @@ def compute(ctx, name, defines=None):
     return prog
 
 
-def _words(prog) -> frozenset:
-    return _identifiers(prog.extra["source"])
-
-
 @functools.lru_cache(maxsize=64)
 def _identifiers(source: str) -> frozenset:
     """The identifiers in a program's source, found once per source text (a regex per uniform
@@ -100,7 +96,7 @@ def set_uniforms(progs, values: dict):
     the group's sources is a mistake (KeyError); one declared but optimised out is skipped."""
     progs = progs if isinstance(progs, (list, tuple)) else [progs]
     for k in values:
-        if not any(k in _words(p) if k.isidentifier() else
+        if not any(k in _identifiers(p.extra["source"]) if k.isidentifier() else
                    re.search(rf"\b{k}\b", p.extra["source"]) for p in progs):
             raise KeyError(f"no program of {[p.extra['files'] for p in progs]} declares {k}")
     for prog in progs:
@@ -182,7 +178,7 @@ class OpaqueScene:
             cube, self.env_digest = _cubemap(env, n)
             self.brightest = float(cube.max())
             self.env_tex = ctx.texture_cube((n, n), 3, dtype="f4",
-                                            data=np.ascontiguousarray(cube).tobytes())
+                                            data=cube.tobytes())
             self.env_tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
         defs = {"HAS_ENV": self.has_env}
         self.sky = program(ctx, defs, vertex_shader="fullscreen.vert", fragment_shader="sky.frag")
