@@ -33,3 +33,33 @@ def write(path, fill, mode="wb"):
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+
+
+def made_once(path, load, make, save):
+    """load(path), or make() it and save(path, value) it: a file that costs seconds to make
+    and that processes started together all need (a GT's shard workers, the test workers).
+    One makes it while the others wait on a lock beside it, then load what it wrote. A folder
+    that cannot be written: made here, again next time."""
+    import fcntl
+    path = Path(path)
+    try:
+        return load(path)
+    except (OSError, KeyError, ValueError):
+        pass
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        lock = open(path.with_name(path.name + ".lock"), "w")
+    except OSError:
+        return make()
+    with lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)             # released when the file closes
+        try:
+            return load(path)                        # made while this one waited
+        except (OSError, KeyError, ValueError):
+            pass
+        value = make()
+        try:
+            save(path, value)
+        except OSError:
+            pass                                     # a full disk: made again next time
+        return value

@@ -165,6 +165,35 @@ def test_atomic_writes_keep_the_old_file(tmp_path):
     assert np.array_equal(np.load(tmp_path / "x.npy"), np.arange(3))
 
 
+MADE_ONCE = r"""
+import sys, time
+from pathlib import Path
+from scenes import atomic
+f, log = Path(sys.argv[1]), Path(sys.argv[2])
+def make():
+    with open(log, "a") as fh:
+        fh.write("made\n")
+    time.sleep(0.5)                  # long enough that the other processes are waiting
+    return "table"
+print(atomic.made_once(f, Path.read_text, make, lambda p, v: atomic.write(p, lambda h: h.write(v),
+                                                                          "w")))
+"""
+
+
+def test_a_table_wanted_by_processes_started_together_is_made_once(tmp_path):
+    """The sun tables' cache: a GT's shard workers start together and all miss it."""
+    f, log = tmp_path / "cache" / "t.npz", tmp_path / "log"
+    procs = [subprocess.Popen([sys.executable, "-c", MADE_ONCE, str(f), str(log)],
+                              stdout=subprocess.PIPE, text=True) for _ in range(4)]
+    outs = [p.communicate(timeout=60)[0].strip() for p in procs]
+    assert outs == ["table"] * 4 and log.read_text() == "made\n"
+    assert f.read_text() == "table"
+    # a folder it cannot make (its parent is a file; root writes anywhere else): made
+    # here, still returned
+    from scenes import atomic
+    assert atomic.made_once(f / "x" / "t", Path.read_text, lambda: "v",
+                            lambda p, v: p.write_text(v)) == "v"
+
 @pytest.mark.gl
 def test_compare_images_and_runs(tmp_path):
     a, b = tmp_path / "a", tmp_path / "b"

@@ -263,10 +263,16 @@ def table(trace: Trace, radii, chi, sun_radius: float) -> PhaseTable:
     return PhaseTable(trace.angles, orders.sum(1), orders, exit_)
 
 
+def _load_trace(f) -> Trace:
+    with np.load(f) as z:
+        return Trace(int(z["angles"]), z["mom"])
+
+
 def cached(ior, alpha, sun_radius, radii, chi, diffuse=0.0, angles=720) -> PhaseTable:
     """table() of measure(), the trace kept on disk (DROPBENCH_TABLE_CACHE/gl, default
     ~/.cache/dropbench/gl-sun-tables) under a key of its arguments and this file's source:
-    one trace per material serves every sun, radius and absorption."""
+    one trace per material serves every sun, radius and absorption, made by one process while
+    the others that need it wait."""
     from scenes import atomic
     fault = os.environ.get(FAULT, "")
     args = (float(ior), float(alpha), float(diffuse), int(angles), RAYS, fault)
@@ -275,15 +281,8 @@ def cached(ior, alpha, sun_radius, radii, chi, diffuse=0.0, angles=720) -> Phase
     base = os.environ.get("DROPBENCH_TABLE_CACHE")
     root = (Path(base) / "gl" if base else
             Path.home() / ".cache" / "dropbench" / "gl-sun-tables")
-    f = root / f"{key}.npz"
-    try:
-        with np.load(f) as z:
-            t = Trace(int(z["angles"]), z["mom"])
-    except (OSError, KeyError, ValueError):
-        t = measure(ior, alpha, diffuse, angles, fault=fault)
-        try:
-            root.mkdir(parents=True, exist_ok=True)
-            atomic.write(f, lambda fh: np.savez(fh, angles=t.angles, mom=t.mom))
-        except OSError:
-            pass                 # a read-only home: measured again next time
+    t = atomic.made_once(
+        root / f"{key}.npz", _load_trace,
+        lambda: measure(ior, alpha, diffuse, angles, fault=fault),
+        lambda f, t: atomic.write(f, lambda fh: np.savez(fh, angles=t.angles, mom=t.mom)))
     return table(t, radii, chi, sun_radius)

@@ -34,6 +34,9 @@ MIN_ORDERS = 3              # orders carried at least (p = 0 ... 3) ...
 REMAINDER = 0.005           # ... and more until the energy left in the higher ones is below this
 SMOOTH_FROM = 4             # orders from here on are grazing rays, few and so noisy: their
 SMOOTH_BINS = 7             # table is a moving average over this many bins (2.6 degrees)
+THIN = 4                    # ... and are traced with 1/THIN of the rays (their power x THIN):
+                            # ~2 % of the light, and every ray through them was half a
+                            # table's time
 POLARISED_ORDERS = 3        # the per-polarisation correction up to p = 3 (the secondary bow);
                             # higher orders are grazing rays whose ratio grows as 2^p where a
                             # rough surface mixes the polarisations: Fresnel as the path tracer
@@ -188,6 +191,14 @@ def _trace(mi, bsdf_dict, sun_radius, n, seed, bins: _Bins) -> float:
         return wo, np.where(hit, np.array(bw[0], np.float64), 0.0)
 
     for chords in range(MAX_ORDER + 1):
+        if chords == SMOOTH_FROM and n >= THIN << 12:
+            # a prefix of the launch's Sobol sequence: still stratified over the disc and
+            # the sun's cone; the interfaces' shuffled samples so far are a random subset
+            n //= THIN
+            ray = mi.Ray3f(mi.Point3f(*(np.array(ray.o)[:, :n])),
+                           mi.Vector3f(*(np.array(ray.d)[:, :n])))
+            w, alive, length = w[:n] * THIN, alive[:n], length[:n]
+            cos_in, entry = cos_in[:n], entry[:, :n]
         si = scene.ray_intersect(ray, mi.Bool(alive))
         hit = np.array(si.is_valid()) & alive
         p_hit = np.array(si.p, np.float64)                  # (3, n) as every vector here
@@ -248,7 +259,8 @@ def cached_table(mi, bsdf_key: str, ior: float, sun_radius: float, polarisation:
                  rays: int = RAYS) -> Table:
     """measure(), kept on disk (DROPBENCH_TABLE_CACHE, default ~/.cache/dropbench/sun-tables)
     under a key of its arguments, Mitsuba's version and variant and this file's source: a
-    table depends on nothing else, so every GT, shard and test of one material shares it."""
+    table depends on nothing else, so every GT, shard and test of one material shares it,
+    and one process measures it while the others that need it wait."""
     import hashlib
     from pathlib import Path
     from scenes import atomic
@@ -259,22 +271,17 @@ def cached_table(mi, bsdf_key: str, ior: float, sun_radius: float, polarisation:
                                mi.variant(), hashlib.sha256(src).hexdigest(), fault)).encode())
     root = Path(os.environ.get("DROPBENCH_TABLE_CACHE",
                                Path.home() / ".cache" / "dropbench" / "sun-tables"))
-    f = root / f"{key.hexdigest()[:24]}.npz"
-    try:
-        with np.load(f) as z:
-            return Table(int(z["orders"]), z["intensity"], z["chord"], z["exit"], z["entry"],
-                         float(z["remainder"]), float(z["scattered"]), z["near"])
-    except (OSError, KeyError, ValueError):
-        pass
-    t = measure(mi, bsdf_key, ior, sun_radius, polarisation, rays, fault=fault)
-    try:
-        root.mkdir(parents=True, exist_ok=True)
-        atomic.write(f, lambda fh: np.savez(fh, **{k: getattr(t, k) for k in (
-            "orders", "intensity", "chord", "exit", "entry", "remainder", "scattered",
-            "near")}))
-    except OSError:
-        pass                     # a read-only home: measured again next time
-    return t
+    return atomic.made_once(
+        root / f"{key.hexdigest()[:24]}.npz", _load_table,
+        lambda: measure(mi, bsdf_key, ior, sun_radius, polarisation, rays, fault=fault),
+        lambda f, t: atomic.write(f, lambda fh: np.savez(
+            fh, **{k: getattr(t, k) for k in Table.__dataclass_fields__})))
+
+
+def _load_table(f) -> Table:
+    with np.load(f) as z:
+        return Table(int(z["orders"]), z["intensity"], z["chord"], z["exit"], z["entry"],
+                     float(z["remainder"]), float(z["scattered"]), z["near"])
 
 
 def _interp(table_row: np.ndarray, theta: np.ndarray) -> np.ndarray:
