@@ -123,10 +123,11 @@ class GLDropletBackend(Backend):
         "culling": Option("none", "culling: none, occlusion (transform feedback against the "
                           "opaque depth), cascade (also before each peel layer), occlusion-hiz "
                           "(max-depth mip pyramid)", str, choices=MODES),
-        "cull_stage": Option("feedback", "what runs a culling pass: 'feedback' (transform "
-                             "feedback through a geometry shader, the paper) or 'compute' (a "
-                             "compute shader appending the kept droplets with an atomic "
-                             "counter; the same droplets, in another order)", str,
+        # compute by default: 1.7x faster a pass at 10^6 on llvmpipe (docs/settings.md)
+        "cull_stage": Option("compute", "what runs a culling pass: 'compute' (a compute "
+                             "shader appending the kept droplets with an atomic counter) or "
+                             "'feedback' (transform feedback through a geometry shader, the "
+                             "paper; the same droplets, in another order)", str,
                              choices=STAGES),
         "small_px": Option(0.0, "cull droplets whose projected radius is below this many "
                            "pixels (0 = off); works with every culling mode", float, lo=0,
