@@ -38,6 +38,8 @@ class GLImpostorBackend(GLDropletBackend):
         grow = 0.55 if settings["coverage"] == "analytic" else 0.0
         # half the largest point: the float32 bounds on the GPU never come near it
         big = impostor_side_px(scene, self.size, grow) + margin > 0.5 * hi
-        return [GroupSpec("sprites", ids[~big], SPRITE, "POINTS", {},
+        # the sprite's vertex stage sets up each droplet's sun splats once for its fragments
+        # (21 table reads a fragment were a third of a 10^6 frame on llvmpipe)
+        return [GroupSpec("sprites", ids[~big], SPRITE, "POINTS", {"SUN_SPLATS_FLAT": True},
                           {"u_point_margin_px": margin}),
                 GroupSpec("quads", ids[big], QUAD, "POINTS", {})]

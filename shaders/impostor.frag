@@ -20,6 +20,11 @@ flat in vec3 f_flat_transmit;
 #if defined(OCCLUDER_SHADOW) && !defined(DROPLET_FLAT)
 flat in float f_sun_open;       // the occluders' shadow, traced once per droplet
 #endif
+#ifdef SUN_SPLATS_PASSED
+flat in vec4 f_splat_w[SUN_ENTRIES];    // the sun's splats, set up by the sprite's vertex stage
+flat in float f_splat_u[SUN_ENTRIES];
+flat in vec3 f_splat_e1;
+#endif
 layout(location = 0) out vec4 o_color;
 #ifndef COMPOSITE_OPAQUE
 layout(location = 1) out vec4 o_transmit;   // (opaque droplets pass 1 - coverage: layer.glsl)
@@ -36,6 +41,9 @@ uniform sampler2D u_prev_depth;
 void main() {
 #if defined(OCCLUDER_SHADOW) && !defined(DROPLET_FLAT)
     g_sun_open = f_sun_open;
+#endif
+#ifdef SUN_SPLATS_PASSED
+    g_sun_splats = SunSplats(f_splat_w, f_splat_u, f_splat_e1);
 #endif
 #if defined(PEEL) && defined(ADAPTIVE_PEEL)
     if (peel_done(ivec2(gl_FragCoord.xy))) discard;

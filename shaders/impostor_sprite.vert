@@ -16,6 +16,11 @@ flat out vec3 f_flat_transmit;
 #if defined(OCCLUDER_SHADOW) && !defined(DROPLET_FLAT)
 flat out float f_sun_open;      // the occluders' shadow, traced once per droplet
 #endif
+#ifdef SUN_SPLATS_PASSED
+flat out vec4 f_splat_w[SUN_ENTRIES];   // the sun's splats, set up once per droplet
+flat out float f_splat_u[SUN_ENTRIES];
+flat out vec3 f_splat_e1;
+#endif
 uniform float u_point_margin_px;
 
 void main() {
@@ -35,5 +40,11 @@ void main() {
     gl_Position = vec4(0.5 * (b.xy + b.zw), z_ndc, 1.0);
 #ifdef DROPLET_FLAT
     droplet_flat(in_droplet.xyz, in_droplet.w, u_eye, f_flat_color, f_flat_transmit);
+#endif
+#ifdef SUN_SPLATS_PASSED
+    SunSplats sp = sun_splat_setup(in_droplet.xyz, in_droplet.w, u_eye);
+    f_splat_w = sp.w;
+    f_splat_u = sp.u;
+    f_splat_e1 = sp.e1;
 #endif
 }

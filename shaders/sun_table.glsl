@@ -40,17 +40,22 @@ float normal_cdf(float x) {
 }
 
 // The sun's light from the droplet (C, R) at its front point P: each order's intensity
-// (pi R^2 times its table value) spread over a Gaussian about its exit point.
-vec3 sun_splats(vec3 P, vec3 C, float R, vec3 eye) {
+// (pi R^2 times its table value) spread over a Gaussian about its exit point. Split in two:
+// what depends on the droplet only (sun_splat_setup: 21 table reads, once per droplet where
+// a vertex stage can pass it on, SUN_SPLATS_FLAT) and the Gaussians at P (sun_splat_at).
+struct SunSplats {
+    vec4 w[SUN_ENTRIES];         // rgb: the order's light / (2 pi s^2 inside); a: 1 / (2 s^2)
+    float u[SUN_ENTRIES];        // its exit point's offset along e1 (world units)
+    vec3 e1;                     // across the view, toward the sun
+};
+
+SunSplats sun_splat_setup(vec3 C, float R, vec3 eye) {
+    SunSplats o;
     vec3 V = normalize(C - eye);
     float cv = dot(V, u_sun_dir);
     vec3 e1 = u_sun_dir - cv * V;
     float l = length(e1);
-    e1 = l > 1e-6 ? e1 / l : normalize(cross(V, abs(V.y) < 0.9 ? vec3(0, 1, 0) : vec3(1, 0, 0)));
-    // where the eye's ray through P crosses the plane through C across the view: there a
-    // pixel is the same size everywhere (the point itself sits nearer the eye, by up to R)
-    vec3 ray = normalize(P - eye);
-    vec3 off = eye + ray * (dot(C - eye, V) / dot(ray, V)) - C;
+    o.e1 = l > 1e-6 ? e1 / l : normalize(cross(V, abs(V.y) < 0.9 ? vec3(0, 1, 0) : vec3(1, 0, 0)));
     float px = dot(C - eye, -u_cam_back) * 2.0 * u_frustum.y / float(u_size.y);
     float k = clamp((log(R) - u_sun_table_r.x) * u_sun_table_r.y, 0.0,
                     float(u_sun_table_bins - 1));
@@ -58,7 +63,6 @@ vec3 sun_splats(vec3 P, vec3 C, float R, vec3 eye) {
     int k1 = min(k0 + 1, u_sun_table_bins - 1);
     float x = acos(clamp(cv, -1.0, 1.0)) / PI;
     float rows = float(u_sun_table_bins * SUN_ENTRIES);
-    vec3 sum = vec3(0.0);
     for (int e = 0; e < SUN_ENTRIES; ++e) {
         vec2 ex = texture(u_sun_exit, vec2(x, (float(e) + 0.5) / float(SUN_ENTRIES))).rg;
         vec3 I = mix(texture(u_sun_orders, vec2(x, (float(k0 * SUN_ENTRIES + e) + 0.5) / rows)).rgb,
@@ -69,11 +73,36 @@ vec3 sun_splats(vec3 P, vec3 C, float R, vec3 eye) {
         // a splat at the limb would lose what falls off the drawn disc: its centre is kept
         // one width inside and it is scaled by the share of it inside (the limb as a line)
         float edge = max(R - sd, 0.0);
-        float u = clamp(ex.x * R, -edge, edge);
-        vec3 d = off - u * e1;
-        float inside = normal_cdf((R - abs(u)) / sd);
-        sum += I * (exp(-0.5 * dot(d, d) / s2) / (2.0 * PI * s2 * inside));
+        o.u[e] = clamp(ex.x * R, -edge, edge);
+        float inside = normal_cdf((R - abs(o.u[e])) / sd);
+        o.w[e] = vec4(PI * R * R * I / (2.0 * PI * s2 * inside), 0.5 / s2);
     }
-    return PI * R * R * sum;
+    return o;
 }
+
+vec3 sun_splat_at(SunSplats sp, vec3 P, vec3 C, vec3 eye) {
+    // where the eye's ray through P crosses the plane through C across the view: there a
+    // pixel is the same size everywhere (the point itself sits nearer the eye, by up to R)
+    vec3 V = normalize(C - eye);
+    vec3 ray = normalize(P - eye);
+    vec3 off = eye + ray * (dot(C - eye, V) / dot(ray, V)) - C;
+    vec3 sum = vec3(0.0);
+    for (int e = 0; e < SUN_ENTRIES; ++e) {
+        vec3 d = off - sp.u[e] * sp.e1;
+        sum += sp.w[e].rgb * exp(-dot(d, d) * sp.w[e].a);
+    }
+    return sum;
+}
+
+#if defined(SUN_SPLATS_FLAT) && !defined(DROPLET_FLAT) && !defined(SUN_TABLE)
+#define SUN_SPLATS_PASSED        // the vertex stage sets them up, the fragment stage reads them
+SunSplats g_sun_splats;          // set by the fragment stage from its vertex stage's, per droplet
+vec3 sun_splats(vec3 P, vec3 C, float R, vec3 eye) {
+    return sun_splat_at(g_sun_splats, P, C, eye);
+}
+#else
+vec3 sun_splats(vec3 P, vec3 C, float R, vec3 eye) {
+    return sun_splat_at(sun_splat_setup(C, R, eye), P, C, eye);
+}
+#endif
 #endif

@@ -31,8 +31,9 @@ def test_silhouette_within_quarter_pixel(case, impostor):
 
 def test_sprites_draw_what_quads_draw_and_large_droplets_fall_back_to_quads():
     """The point-sprite impostor (no geometry shader) against the geometry-shader quads: the
-    same pixels, the same peeling; a droplet larger than the driver's largest point is drawn
-    as a quad in the same frame (counts['groups'])."""
+    same pixels, the same peeling, the same light (the sprite's vertex stage sets up each
+    droplet's sun splats, the quad's fragments each their own); a droplet larger than the
+    driver's largest point is drawn as a quad in the same frame (counts['groups'])."""
     spray = generate("tire-spray", 3000, 2, resolution=(320, 180), params={"radius_mm": 6})
     big = generate("hard-cases", 1, 0, params={"case": "close-corner"}, resolution=(1280, 720))
     cam = spray.camera
