@@ -204,13 +204,15 @@ def test_dropletpath_agrees_with_volpath_in_distribution(tmp_path):
 
 @pytest.mark.gl
 def test_knobs_measure_variance_and_mismatch(tmp_path):
+    # roughness 0.01 and a 0.5 degree sun are the default material's: their sun tables are
+    # the other tests' (a new machine's first run traces each table once)
     p = run_cli("knobs", "hard-cases:grazing-sun", "--particles", "6", "--resolution", "48x27",
-                "--sun", "0.5,2", "--roughness", "0.02,0.3", "--shards", "6", "--shard-spp",
+                "--sun", "0.5,2", "--roughness", "0.01,0.3", "--shards", "6", "--shard-spp",
                 "4", *SMALL_SUN_TABLE, "--results", tmp_path, "--name", "k")
     assert p.returncode == 0, p.stderr
     d = tmp_path / "k"
     rows = json.loads((d / "knobs.json").read_text())["rows"]
-    assert {(r["sun_deg"], r["roughness"]) for r in rows} == {(0.5, 0.02), (2, 0.02),
+    assert {(r["sun_deg"], r["roughness"]) for r in rows} == {(0.5, 0.01), (2, 0.01),
                                                                (0.5, 0.3), (2, 0.3)}
     for r in rows:
         assert 0 < r["floor_mean"] <= 1 and 0 < r["gl_ssim_mom"] <= 1 and r["rel_stderr"] > 0
@@ -219,8 +221,8 @@ def test_knobs_measure_variance_and_mismatch(tmp_path):
                                                    f"{r['roughness']:g}" / "gl-tess" / "image.npy")
           for r in rows}
     # GL's physical sun has the disc (the paper's is a delta light: tests/test_gl_sun_physics)
-    assert not np.array_equal(gl[(0.5, 0.02)], gl[(2, 0.02)])
-    assert not np.array_equal(gl[(0.5, 0.02)], gl[(0.5, 0.3)])   # roughness is GL's too
+    assert not np.array_equal(gl[(0.5, 0.01)], gl[(2, 0.01)])
+    assert not np.array_equal(gl[(0.5, 0.01)], gl[(0.5, 0.3)])   # roughness is GL's too
     assert (d / "knobs.csv").read_text().count("\n") == 5 and (d / "knobs.png").exists()
 
 
@@ -232,7 +234,7 @@ def test_knobs_bad_list_is_one_line_exit_2(tmp_path):
 @pytest.mark.gl
 def test_knobs_without_a_droplet_region_say_so(tmp_path):
     p = run_cli("knobs", "hard-cases:subpixel-far", "--particles", "3", "--resolution", "48x27",
-                "--sun", "0.5", "--roughness", "0.02", "--shards", "6", "--shard-spp", "1",
+                "--sun", "0.5", "--roughness", "0.01", "--shards", "6", "--shard-spp", "1",
                 *SMALL_SUN_TABLE, "--results", tmp_path)
     assert p.returncode == 2 and "no droplet region" in p.stderr and "Traceback" not in p.stderr
 
