@@ -39,7 +39,8 @@ class GLImpostorBackend(GLDropletBackend):
         # half the largest point: the float32 bounds on the GPU never come near it
         big = impostor_side_px(scene, self.size, grow) + margin > 0.5 * hi
         # the sprite's vertex stage sets up each droplet's sun splats once for its fragments
-        # (21 table reads a fragment were a third of a 10^6 frame on llvmpipe)
+        # (21 table reads a fragment: the droplet pass of tire spray 10^6 at 1280x720 took
+        # 608-678 ms with them, 427-514 without, llvmpipe)
         return [GroupSpec("sprites", ids[~big], SPRITE, "POINTS", {"SUN_SPLATS_FLAT": True},
                           {"u_point_margin_px": margin}),
                 GroupSpec("quads", ids[big], QUAD, "POINTS", {})]
