@@ -108,17 +108,11 @@ def _edited(base_toml, folder, edit):
     return f
 
 
-def _render(scene_file, out, backend="gl-impostor", *extra):
-    p = run_cli("render", scene_file, "--backend", backend, "--out", out, *FAST, *extra)
-    assert p.returncode == 0, p.stderr
-    return np.load(out / "image.npy"), json.loads((out / "run.json").read_text())
-
-
-def _render_here(scene_file, out):
-    """`dropbench render` in this process: its parser and command, without a new interpreter
-    (and backend probe) for each of the 37 fields (1 s each). The other tests here, and the
-    base render the fields are compared with, run the installed CLI."""
-    p = run_cli_here("render", scene_file, "--backend", "gl-impostor", "--out", out, *FAST)
+def _render(scene_file, out, backend="gl-impostor", *extra, run=run_cli):
+    """run=run_cli_here: `dropbench render` in this process, its parser and command without a
+    new interpreter (and backend probe) for each of the 37 fields (1 s each); the other tests
+    here, and the base render the fields are compared with, run the installed CLI."""
+    p = run("render", scene_file, "--backend", backend, "--out", out, *FAST, *extra)
     assert p.returncode == 0, p.stderr
     return np.load(out / "image.npy"), json.loads((out / "run.json").read_text())
 
@@ -140,7 +134,7 @@ def test_file_droplets_without_a_source_render(base_file, base_render):
 def test_every_field_changes_the_render(field, base_file, base_render, tmp_path):
     edit = _other_droplets if field == "droplets.file" else EDITS[field]
     f = _edited(base_file, tmp_path, edit)
-    img, rec = _render_here(f, tmp_path / "r")
+    img, rec = _render(f, tmp_path / "r", run=run_cli_here)
     scene = io.load(f)
     assert rec["scene"]["id"] == scene.id != base_render[1]["scene"]["id"]
     if field == "name":                          # a name is not an image, but it is recorded

@@ -195,8 +195,8 @@ def _trace(mi, bsdf_dict, sun_radius, n, seed, bins: _Bins) -> float:
             # a prefix of the launch's Sobol sequence: still stratified over the disc and
             # the sun's cone; the interfaces' shuffled samples so far are a random subset
             n //= THIN
-            ray = mi.Ray3f(mi.Point3f(*(np.array(ray.o)[:, :n])),
-                           mi.Vector3f(*(np.array(ray.d)[:, :n])))
+            ray = mi.Ray3f(columns(mi.Point3f, np.array(ray.o)[:, :n].T),
+                           columns(mi.Vector3f, np.array(ray.d)[:, :n].T))
             w, alive, length = w[:n] * THIN, alive[:n], length[:n]
             cos_in, entry = cos_in[:n], entry[:, :n]
         si = scene.ray_intersect(ray, mi.Bool(alive))
