@@ -323,6 +323,47 @@ def test_without_the_sun_nee_is_todays_gt():
     assert a.max() > 0 and np.array_equal(a, b)
 
 
+@pytest.mark.parametrize("to_sun,deg", [((0.3, 0.8, 0.5), 0.5),     # the default's texels
+                                         ((0.0, 0.3, -1.0), 0.5),    # on the u = 0 seam
+                                         ((0.02, 1.0, 0.0), 2.0),    # at the pole
+                                         ((-0.5, 0.4, 0.2), 0.1)])   # the finest map
+def test_the_sun_disc_is_an_envmap_of_the_disc_alone_to_the_bit(to_sun, deg):
+    """environment.SunDisc, which the estimator subtracts from the environment's radiance,
+    against Mitsuba's envmap emitter of sun_envmap(sky=False): equal to the bit toward
+    directions around the disc and over the sphere, and for the environment's own direction
+    samples (uv from its warp)."""
+    import dataclasses
+    import drjit as dr
+    from backends.mitsuba.environment import SunDisc, sun_envmap
+    mi = mitsuba()
+    u = np.asarray(to_sun) / np.linalg.norm(to_sun)
+    s = _scene(60.0)
+    s = dataclasses.replace(s, sun=Sun(direction=tuple(-u), irradiance=(1.0, 0.5, 0.2),
+                                       angular_radius_deg=deg), environment=Environment("sky"))
+    envmap = mi.load_dict({"type": "envmap", "bitmap": mi.Bitmap(sun_envmap(s, sky=False))})
+    disc = SunDisc(mi, s)
+    rng, n, r = np.random.default_rng(7), 200_000, math.radians(deg)
+    a = np.cross(u, [0.6, 0.0, 0.8])
+    a /= np.linalg.norm(a)
+    b = np.cross(u, a)
+    g, ph = rng.uniform(0, 1.6 * r, n), rng.uniform(0, 2 * math.pi, n)
+    near = np.cos(g)[:, None] * u + np.sin(g)[:, None] * (np.cos(ph)[:, None] * a
+                                                          + np.sin(ph)[:, None] * b)
+    anywhere = rng.normal(size=(n, 3))
+    for d, lit in ((near, 0.3), (anywhere / np.linalg.norm(anywhere, axis=1, keepdims=True),
+                                 0.0)):
+        si = dr.zeros(mi.SurfaceInteraction3f, n)
+        si.wi = mi.Vector3f(*(-d.T.astype(np.float32)))
+        want = np.array(envmap.eval(si))
+        assert np.array_equal(np.array(disc.eval(si)), want)
+        assert (want > 0).any(axis=0).mean() >= lit        # around the disc: it is looked at
+    full = mi.load_dict({"type": "envmap", "bitmap": mi.Bitmap(sun_envmap(s))})
+    it = dr.zeros(mi.Interaction3f, n)
+    ds, _ = full.sample_direction(it, mi.Point2f(*rng.random((2, n)).astype(np.float32)), True)
+    want = np.array(envmap.eval_direction(it, ds, True))
+    assert (want > 0).any() and np.array_equal(np.array(disc.eval_direction(it, ds)), want)
+
+
 @pytest.mark.parametrize("case", ["close-corner", "subpixel-far", "crossing", "grazing-sun",
                                   "ior-low", "ior-high", "near-plane"])
 def test_every_hard_case_renders_with_the_estimator(case):

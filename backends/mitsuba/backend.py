@@ -12,7 +12,7 @@ import numpy as np
 from scenes import Scene
 from ..base import Backend, Frame, Option, cpu_model
 from . import focus, sun_nee, translate, variants
-from .environment import sun_envmap
+from .environment import SunDisc
 from .variants import VARIANTS, select_variant
 
 
@@ -136,8 +136,7 @@ class MitsubaBackend(Backend):
         mi, scene = self.mi, self.scene
         integ = self.mi_scene.integrator()
         integ.sun_orders = self.table.orders
-        integ.sun_emitter = mi.load_dict({"type": "envmap",
-                                          "bitmap": mi.Bitmap(sun_envmap(scene, sky=False))})
+        integ.sun_emitter = SunDisc(mi, scene)
         offsets = translate.droplet_offsets(scene, self.s)
         if self.s["sun_beyond_first"] == "table":
             levels = (None if self.s["geometry"] == "exact"
