@@ -107,11 +107,17 @@ class MitsubaBackend(Backend):
                              "sun=pathtraced to compare it")
         t = time.perf_counter()
         self.table = self._sun_table() if self.nee else None
-        self.mi_scene = mi.load_dict(self._scene_dict())
+        env = translate.environment(mi, scene)
         bounce = None
         if settings["ablation"] != "none":
-            # the scene a path continues in after its camera ray met a droplet
-            bounce = mi.load_dict(self._scene_dict(occluders=False))
+            # the scene a path continues in after its camera ray met a droplet. It shares the
+            # environment (building an envmap's sampling distribution takes 0.5 s), and is
+            # loaded first: an envmap's bounding sphere, which bounds its shadow rays, is that
+            # of the last scene that took it (Emitter.set_scene), and the full scene's holds
+            # this one's
+            bounce = mi.load_dict(self._scene_dict(occluders=False, env=env))
+        self.mi_scene = mi.load_dict(self._scene_dict(env=env))
+        if bounce is not None:
             self.mi_scene.integrator().bounce_scene = bounce
         self.sun_image = self._sun_glints(bounce) if self.nee else None
         # loaded before the first frame: a scene loaded later adds instances to the registry

@@ -121,19 +121,27 @@ def _droplets(mi, scene: Scene, s: dict, coverage: bool, counts: dict) -> dict:
     return {"droplets": mesh(mi, "droplets", p, f, props, normals=n)}
 
 
-def scene_dict(mi, scene: Scene, s: dict, counts: dict, coverage=False, occluders=True) -> dict:
+def environment(mi, scene: Scene):
+    """The environment emitter (sun_envmap), loaded; None for a black one."""
+    img = sun_envmap(scene)
+    return mi.load_dict({"type": "envmap", "bitmap": mi.Bitmap(img)}) if img.max() > 0 else None
+
+
+def scene_dict(mi, scene: Scene, s: dict, counts: dict, coverage=False, occluders=True,
+               env=None) -> dict:
     """coverage=True: droplets as unit emitters over black, for pixel-coverage masks;
-    occluders=False: without them (the ablation GTs' bounce scene). counts gets what was built."""
+    occluders=False: without them (the ablation GTs' bounce scene); env: the environment
+    emitter (environment(); none in the coverage scene). counts gets what was built."""
     d = {"type": "scene", "sensor": sensor_dict(mi, scene.camera, s["spp"]),
          "integrator": integrator_dict(mi, scene, s, coverage)}
-    if not coverage:
-        env = sun_envmap(scene)
-        if env.max() > 0:
-            d["environment"] = {"type": "envmap", "bitmap": mi.Bitmap(env)}
     if occluders:
         d.update(_occluders(mi, scene, coverage))
     if scene.count:
         d.update(_droplets(mi, scene, s, coverage, counts))
+    if env is not None and not coverage:
+        # last: where the nested dict it replaces put it among the scene's emitters, whose
+        # order decides what each emitter sample picks (the golden GT frame holds it)
+        d["environment"] = env
     return d
 
 
