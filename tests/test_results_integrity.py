@@ -17,7 +17,7 @@ import pytest
 
 from harness.run import folders
 from harness.jobs import cache as gt_cache
-from tests.conftest import SMALL_SUN_TABLE, run_cli
+from tests.conftest import SMALL_SUN_TABLE, frozen, run_cli
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ["--particles", "60", "--resolution", "48x27", "--set", "warmup=0", "--set", "frames=1"]
@@ -314,3 +314,25 @@ def test_the_wheel_ships_every_shader_and_renders_installed(tmp_path):
                        env=env, cwd=run, capture_output=True, text=True)
     assert p.returncode == 0, p.stderr[-2000:]
     assert np.load(run / "o" / "image.npy").shape == (18, 32, 3)
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("fault,why", [("abort", "killed by signal SIGABRT"),
+                                       ("exit", "exit status 9"),
+                                       ("hang", "timed out after 10 s")])
+def test_a_batch_job_that_kills_its_worker_fails_alone(fault, why, tmp_path, monkeypatch):
+    """isolate.run_batch (a point's references share a worker): the job that crashes, exits
+    or hangs the worker gets the failure it would get alone; the job after it still renders,
+    in a worker of its own; each result is handed on as it finishes."""
+    from harness.jobs import isolate
+    ref = frozen(tmp_path / "scene", "cloud", 20, 0, (32, 18))
+    jobs = [{**ref, "backend": b, "settings": {"warmup": 0, "frames": 1},
+             "out": str(tmp_path / f"{i}-{b}")}
+            for i, b in enumerate(["gl-impostor", "gl-tess", "gl-impostor"])]
+    monkeypatch.setenv("DROPBENCH_FAULT", f"gl-tess:{fault}")
+    seen = []
+    rs = isolate.run_batch(jobs, 10 if fault == "hang" else 600, lambda i, r: seen.append(i))
+    assert [r["status"] for r in rs] == ["ok", "failed", "ok"], rs
+    assert rs[1]["reason"].startswith(why) and rs[1]["backend"] == "gl-tess", rs[1]
+    assert seen == [0, 1, 2]
+    assert all((tmp_path / f"{i}-gl-impostor" / "run.json").is_file() for i in (0, 2))

@@ -1,5 +1,6 @@
-"""Worker process: reads one job (JSON) on stdin, runs it, exits 0; any crash, abort or
-hang is seen by the parent as a failed entry with its reason (see isolate.run_isolated).
+"""Worker process: reads one job (JSON) on stdin, or {"batch": [job, ...]}, runs it, exits 0;
+any crash, abort or hang is seen by the parent as a failed entry with its reason (see
+isolate.run_isolated and run_batch).
 
 DROPBENCH_FAULT=BACKEND:KIND (KIND abort | hang | exit) makes the worker fail on purpose
 for that backend: the tests use it to show a sweep survives a crashing backend."""
@@ -43,13 +44,16 @@ def _die_with_parent():
 def main():
     _die_with_parent()
     job = json.loads(sys.stdin.read())
-    _inject(job["backend"])
-    from harness.jobs import render
-    try:
-        render.run(job)
-    except InputError as e:
-        print(f"error: {e}", file=sys.stderr)
-        sys.exit(2)
+    from harness.jobs import isolate, render
+    for j in job.get("batch", [job]):          # a batch: one line after each finished job
+        _inject(j["backend"])
+        try:
+            render.run(j)
+        except InputError as e:
+            print(f"error: {e}", file=sys.stderr)
+            sys.exit(2)
+        if "batch" in job:
+            print(isolate.DONE, flush=True)
 
 
 if __name__ == "__main__":

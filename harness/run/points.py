@@ -1,6 +1,6 @@
 """Points: a frozen scene and each backend's settings in; point.json out. A point = the scene
 rendered by the chosen backends (each in its own worker process) and by the reference
-(harness.gt), scored (evaluate). point.json is written last, atomically, so a sweep resumes by
+(harness.gt), its references (one worker per backend), scored (evaluate). point.json is written last, atomically, so a sweep resumes by
 skipping the points that have one."""
 from __future__ import annotations
 
@@ -118,6 +118,26 @@ def _seeds(ref: dict, st: dict, seeds: list, point_dir: Path, timeout_s, progres
     return rs
 
 
+def _kept(e) -> bool:
+    return e is not None and e.get("status") == "ok"
+
+
+def _batch(ref: dict, point_dir: Path, jobs: dict, timeout_s, progress) -> dict:
+    """jobs: name -> (backend, settings, folder, extra job keys), one backend: rendered in one
+    worker (isolate.run_batch), each reported to progress as it finishes; name -> record."""
+    names, out = list(jobs), {}
+
+    def each(i, r):
+        backend, _, sub, _ = jobs[names[i]]
+        r["dir"] = sub
+        if progress:
+            progress(f"{backend} ({sub})" if sub != backend else backend, r)
+        out[names[i]] = r
+    isolate.run_batch([{**ref, "backend": b, "settings": st, "out": str(point_dir / sub), **x}
+                       for b, st, sub, x in jobs.values()], timeout_s, each)
+    return out
+
+
 def run_point(ref: dict, settings: dict, point_dir: Path, gt: dict | None,
               timeout_s: float = isolate.TIMEOUT_S, progress=None, client=None, config=None,
               old: dict | None = None, ablation: int = ABLATION_MAX_SPP, borrowed=()) -> dict:
@@ -132,21 +152,9 @@ def run_point(ref: dict, settings: dict, point_dir: Path, gt: dict | None,
     point_dir = Path(point_dir)
     if finished(old):
         return old
-
-    def job(backend, st, sub, **extra):
-        j = {**ref, "backend": backend, "settings": st, "out": str(point_dir / sub), **extra}
-        r = isolate.run_isolated(j, timeout_s)
-        r["dir"] = sub
-        if progress:
-            progress(f"{backend} ({sub})" if sub != backend else backend, r)
-        return r
-
-    def kept(e):
-        return e is not None and e.get("status") == "ok"
-
     old = old or {}
     gt_entries, conv, floor = [], None, None
-    if old.get("gt_entries") and all(kept(g) for g in old["gt_entries"]):
+    if old.get("gt_entries") and all(_kept(g) for g in old["gt_entries"]):
         gt_entries, conv = old["gt_entries"], old.get("gt_convergence")
         floor = old.get("noise_floor") if conv is not None else None
     elif gt is not None and gt.get("target") is not None:
@@ -156,15 +164,20 @@ def run_point(ref: dict, settings: dict, point_dir: Path, gt: dict | None,
         base = {k: v for k, v in gt.items() if k != "seeds"}
         gt_entries = _seeds(ref, base, list(gt.get("seeds", (0, 1))), point_dir, timeout_s,
                             progress)
-    entries = {name: old["entries"][name] if kept(old.get("entries", {}).get(name))
-               else job(name, st, name) for name, st in settings.items()
-               if name != reference_name() and name not in borrowed}
+    todo = {name: (name, st, name, {}) for name, st in settings.items()
+            if name != reference_name() and name not in borrowed}
+    entries = {n: old["entries"][n] if _kept(old.get("entries", {}).get(n))
+               else _batch(ref, point_dir, {n: todo[n]}, timeout_s, progress)[n] for n in todo}
     refs = {}
-    if gt is not None and any(kept(g) for g in gt_entries):
-        for name, (backend, st, sub, extra) in reference_jobs(gt, conv, settings,
-                                                               ablation).items():
-            prev = old.get("references", {}).get(name)
-            refs[name] = prev if kept(prev) else job(backend, st, sub, **extra)
+    if gt is not None and any(_kept(g) for g in gt_entries):
+        wanted = reference_jobs(gt, conv, settings, ablation)
+        got = {n: old["references"][n] for n in wanted
+               if _kept(old.get("references", {}).get(n))}
+        for backend in dict.fromkeys(b for b, *_ in wanted.values()):   # one worker each
+            got.update(_batch(ref, point_dir, {n: j for n, j in wanted.items()
+                                               if j[0] == backend and n not in got},
+                              timeout_s, progress))
+        refs = {n: got[n] for n in wanted}
     point = {"scene": {"file": scene_io.FROZEN, "id": ref["scene_id"]}, "config": config,
              "settings": settings, "gt": gt, "gt_entries": gt_entries, "gt_convergence": conv,
              "entries": entries, "references": refs}
