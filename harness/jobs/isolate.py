@@ -1,6 +1,7 @@
 """Run render jobs in a worker subprocess with a time limit. The worker dies with its parent
 (harness.jobs.worker asks the kernel for that), and an interrupted parent kills it on the way out
-(subprocess.run does on any exception), so no render outlives the command that started it."""
+(subprocess.run does on any exception, run_batch too), so no render outlives the command that
+started it."""
 from __future__ import annotations
 
 import json
@@ -112,12 +113,16 @@ def run_batch(jobs: list, timeout_s: float = TIMEOUT_S, each=None) -> list:
         finally:
             if p.poll() is None and len(out) < len(jobs):
                 p.kill()
-            returncode = p.wait()
+            try:
+                returncode = p.wait(timeout=timeout_s)       # a worker stuck on its way out
+            except subprocess.TimeoutExpired:
+                p.kill()
+                returncode = p.wait()
         err.seek(0)
         stderr = err.read()
     if len(out) < len(jobs):
         stuck = jobs[len(out)]
-        finish(_timed_out(stuck, timeout_s) if hung else _failed(stuck, returncode or 1, stderr))
+        finish(_timed_out(stuck, timeout_s) if hung else _failed(stuck, returncode, stderr))
         for j in jobs[len(out):]:
             finish(run_isolated(j, timeout_s))
     return out

@@ -1,7 +1,7 @@
 """Points: a frozen scene and each backend's settings in; point.json out. A point = the scene
-rendered by the chosen backends (each in its own worker process) and by the reference
-(harness.gt), its references (one worker per backend), scored (evaluate). point.json is written last, atomically, so a sweep resumes by
-skipping the points that have one."""
+rendered by the chosen backends (each in its own worker process), by the reference (harness.gt)
+and as its references (one worker per backend), scored (evaluate). point.json is written last,
+atomically, so a sweep resumes by skipping the points that have one."""
 from __future__ import annotations
 
 import hashlib
