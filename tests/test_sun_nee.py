@@ -350,13 +350,13 @@ def test_the_sun_disc_is_an_envmap_of_the_disc_alone_to_the_bit(to_sun, deg):
     near = np.cos(g)[:, None] * u + np.sin(g)[:, None] * (np.cos(ph)[:, None] * a
                                                           + np.sin(ph)[:, None] * b)
     anywhere = rng.normal(size=(n, 3))
-    for d, lit in ((near, 0.3), (anywhere / np.linalg.norm(anywhere, axis=1, keepdims=True),
-                                 0.0)):
+    for d in (near, anywhere / np.linalg.norm(anywhere, axis=1, keepdims=True)):
         si = dr.zeros(mi.SurfaceInteraction3f, n)
         si.wi = mi.Vector3f(*(-d.T.astype(np.float32)))
         want = np.array(envmap.eval(si))
         assert np.array_equal(np.array(disc.eval(si)), want)
-        assert (want > 0).any(axis=0).mean() >= lit        # around the disc: it is looked at
+        if d is near:                                      # the disc is looked at
+            assert (want > 0).any(axis=0).mean() > 0.3
     full = mi.load_dict({"type": "envmap", "bitmap": mi.Bitmap(sun_envmap(s))})
     it = dr.zeros(mi.Interaction3f, n)
     ds, _ = full.sample_direction(it, mi.Point2f(*rng.random((2, n)).astype(np.float32)), True)

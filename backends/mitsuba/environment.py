@@ -74,10 +74,10 @@ class SunDisc:
     which would also build a sampling distribution over every texel that nothing samples:
     0.16 s instead of 0.67 s and half a GB of page faults at a 0.5 degree sun."""
 
-    def __init__(self, mi, scene: Scene, min_width: int = envmod.LATLONG_SIZE[0]):
+    def __init__(self, mi, scene: Scene):
         import drjit as dr
         self.mi, self.dr = mi, dr
-        w = _width(scene, min_width)
+        w = _width(scene, envmod.LATLONG_SIZE[0])              # sun_envmap's texels
         self.res = (w, w // 2)
         data = np.zeros((w // 2, w + 2, 3), np.float32)
         sun = _sun_band(scene, w, w // 2)

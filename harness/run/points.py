@@ -166,6 +166,7 @@ def run_point(ref: dict, settings: dict, point_dir: Path, gt: dict | None,
                             progress)
     todo = {name: (name, st, name, {}) for name, st in settings.items()
             if name != reference_name() and name not in borrowed}
+    # each in a worker of its own, unlike the references: their timings are the product
     entries = {n: old["entries"][n] if _kept(old.get("entries", {}).get(n))
                else _batch(ref, point_dir, {n: todo[n]}, timeout_s, progress)[n] for n in todo}
     refs = {}
