@@ -187,8 +187,9 @@ def _trace(mi, bsdf_dict, sun_radius, n, seed, bins: _Bins) -> float:
         order = rng.permutation(n)
         q = [np.take(c, order) for c in q]              # per component: contiguous gathers
         bs, bw = bsdf.sample(ctx, si, mi.Float(q[0]), mi.Point2f(q[1], q[2]), mi.Bool(hit))
-        wo = si.to_world(bs.wo)
-        return wo, np.where(hit, np.array(bw[0], np.float64), 0.0)
+        wo, bw0 = si.to_world(bs.wo), bw[0]
+        dr.eval(wo, bw0)                    # one kernel for both (each read alone runs one)
+        return wo, np.where(hit, np.array(bw0, np.float64), 0.0)
 
     for chords in range(MAX_ORDER + 1):
         if chords == SMOOTH_FROM and n >= THIN << 12:
@@ -200,6 +201,7 @@ def _trace(mi, bsdf_dict, sun_radius, n, seed, bins: _Bins) -> float:
             w, alive, length = w[:n] * THIN, alive[:n], length[:n]
             cos_in, entry = cos_in[:n], entry[:, :n]
         si = scene.ray_intersect(ray, mi.Bool(alive))
+        dr.eval(si)         # traced once: each read of a field not yet evaluated traces again
         hit = np.array(si.is_valid()) & alive
         p_hit = np.array(si.p, np.float64)                  # (3, n) as every vector here
         if chords == 0:
