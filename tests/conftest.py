@@ -10,10 +10,23 @@ NEEDS = {"gl": "gl-tess", "mitsuba": "mitsuba", "vtk": "vtk-sphere"}
 SMALL_SUN_TABLE = ("--gt-set", "sun_rays=65536")
 
 
+# The files that take longest (worker-seconds on 2 cores, about 90-275 s each here; the next
+# are under 60 s), longest first: ./dropbench test hands files to its workers in collection
+# order (--no-loadscope-reorder), and one of them started last kept one worker busy for
+# 80 s while the other idled.
+LONGEST_FIRST = ("test_sun_nee.py", "test_results_integrity.py", "test_accuracy.py",
+                 "test_converge.py", "test_driver.py", "test_report_browser.py",
+                 "test_bench_workflow.py", "test_shading_lod.py", "test_scene_fidelity.py",
+                 "test_interdroplet.py", "test_mitsuba_alignment.py", "test_local_env.py")
+
+
 @pytest.hookimpl(trylast=True)          # after -k/-m deselection: probe only what will run
 def pytest_collection_modifyitems(config, items):
     """The gl / mitsuba / vtk markers gate: where the probe fails, those tests skip with its reason
-    (and a test that needs GL without the marker fails loudly instead of skipping)."""
+    (and a test that needs GL without the marker fails loudly instead of skipping). Files in
+    LONGEST_FIRST order come first, the others after in their own order."""
+    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))      # stable
     from harness.jobs.probe import probe_backends
     needed = {m for item in items for m in NEEDS if m in item.keywords}
     probes = probe_backends([NEEDS[m] for m in sorted(needed)])          # concurrently

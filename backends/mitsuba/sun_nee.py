@@ -172,10 +172,9 @@ def _trace(mi, bsdf_dict, sun_radius, n, seed, bins: _Bins) -> float:
     bsdf = scene.shapes()[0].bsdf()
     rng = np.random.default_rng(seed)
     ray, w = _launch(mi, n, sun_radius, seed)
-    lobes = {}
-    for name, flag in (("R", mi.BSDFFlags.Reflection), ("T", mi.BSDFFlags.Transmission)):
-        lobes[name] = mi.BSDFContext()
-        lobes[name].type_mask = int(flag)
+    lobes = {name: mi.BSDFContext() for name in "RT"}
+    lobes["R"].type_mask, lobes["T"].type_mask = (int(mi.BSDFFlags.Reflection),
+                                                  int(mi.BSDFFlags.Transmission))
     alive = np.ones(n, bool)
     length = np.zeros(n)
     cos_in, entry = None, None
@@ -188,7 +187,7 @@ def _trace(mi, bsdf_dict, sun_radius, n, seed, bins: _Bins) -> float:
         q = [np.take(c, order) for c in q]              # per component: contiguous gathers
         bs, bw = bsdf.sample(ctx, si, mi.Float(q[0]), mi.Point2f(q[1], q[2]), mi.Bool(hit))
         wo, bw0 = si.to_world(bs.wo), bw[0]
-        dr.eval(wo, bw0)                    # one kernel for both (each read alone runs one)
+        dr.eval(wo, bw0)          # one kernel for both (each read alone would run one)
         return wo, np.where(hit, np.array(bw0, np.float64), 0.0)
 
     for chords in range(MAX_ORDER + 1):
