@@ -27,8 +27,26 @@ struct EntryPaths {
 // <=> sin(alpha) = n sin((alpha + y) / 2), since (alpha + y)/2 = beta stays in [0, pi/2).
 // Its sign is the opposite of g - y's while (alpha + y)/2 < pi/2, i.e. for |y| < pi/2 (and
 // no path exists beyond: |g| < pi/2), so the monotone pieces of g bracket it too.
-float entry_h(float a, float n, float y) { return n * sin(0.5 * (a + y)) - sin(a); }
-float entry_dh(float a, float n, float y) { return 0.5 * n * cos(0.5 * (a + y)) - cos(a); }
+// Written without cancellation: near the back pole at n = 2 the two terms agree in every
+// float32 digit, and a root below alpha ~ 7e-4 was lost (n = 2, psi = 1e-11: alpha 3.3e-4
+// for 4.3e-4). Exact identities: n sin B - sin a = (n - 2) sin B + 2 (sin B - sin(a/2))
+// + (2 sin(a/2) - sin a), sin B - sin(a/2) = 2 cos((a/2 + B)/2) sin(y/4) and
+// 2 sin(a/2) - sin a = 4 sin(a/2) sin^2(a/4). `scale`: the terms' size, the rounding level.
+float entry_h(float a, float n, float y, out float scale) {
+    float t1 = (n - 2.0) * sin(0.5 * (a + y));
+    float t2 = 4.0 * cos(0.25 * (2.0 * a + y)) * sin(0.25 * y);
+    float s4 = sin(0.25 * a);
+    float t3 = 4.0 * sin(0.5 * a) * s4 * s4;
+    scale = abs(t1) + abs(t2) + t3;
+    return t1 + t2 + t3;
+}
+float entry_h(float a, float n, float y) { float s; return entry_h(a, n, y, s); }
+// its derivative, alike: n/2 cos B - cos a = (n - 2)/2 cos B + (cos B - cos(a/2))
+// + (cos(a/2) - cos a)
+float entry_dh(float a, float n, float y) {
+    return 0.5 * (n - 2.0) * cos(0.5 * (a + y)) - 2.0 * sin(0.25 * (2.0 * a + y)) * sin(0.25 * y)
+           + 2.0 * sin(0.75 * a) * sin(0.25 * a);
+}
 
 // The start: g^-1 on the piece, a cubic Hermite in w through its end points with g's own
 // slopes there. At the caustic end g is quadratic, so alpha is smooth in
@@ -56,6 +74,16 @@ float seed_monotone(float y, float a0, float g0, float d0, float a1, float g1, f
     return hermite(u, a0, a1, m0, m1);
 }
 
+// With no caustic (n >= 2), the start near the back pole, where g ~ d0 a - c a^3 with
+// d0 = 2/n - 1 <= 0 and c = (n^2 - 1) / (3 n^3): each term alone gives a root above the
+// true one, the smaller within a factor 2 of it. (The Hermite start is linear in y: at
+// n = 2 and psi = 1e-27 Newton needed more than 40 steps from it, for a = 2e-9.)
+float seed_pole(float y, float n, float d0) {
+    float c = (n * n - 1.0) / (3.0 * n * n * n);
+    float lin = d0 < 0.0 ? abs(y) / -d0 : 1e30;
+    return min(lin, pow(abs(y) / c, 1.0 / 3.0));
+}
+
 // Root of h on [lo, hi] where h changes sign (or vanishes at an end), from a start inside.
 float entry_root(float lo, float hi, float flo, float fhi, float y, float n, float start,
                  inout int iters) {
@@ -69,14 +97,15 @@ float entry_root(float lo, float hi, float flo, float fhi, float y, float n, flo
 #endif
     int it = 0;
     for (; it < ENTRY_MAX_ITER; ++it) {
-        float f = entry_h(a, n, y);
+        float scale;
+        float f = entry_h(a, n, y, scale);
 #ifdef ENTRY_START_SECANT
         if (f == 0.0) break;
 #else
-        // at the residual's rounding level (two terms of size ~sin a) no step can improve a
-        // simple root. (Stopping also when a Newton step does not lower |h| cut the
-        // caustic's p99 from 15 to 4 iterations but its accuracy 45-fold, and broke n = 2.)
-        if (abs(f) <= 6.0e-8 * sin(a)) break;
+        // at the residual's rounding level no step can improve a simple root. (Stopping
+        // also when a Newton step does not lower |h| cut the caustic's p99 from 15 to 4
+        // iterations but its accuracy 45-fold, and broke n = 2.)
+        if (abs(f) <= 1.2e-7 * scale) break;
 #endif
         if ((f < 0.0) == (flo < 0.0)) { lo = a; flo = f; } else { hi = a; fhi = f; }
         float d = entry_dh(a, n, y);
@@ -119,11 +148,12 @@ EntryPaths entry_paths(float n, float psi) {
         // |g| < pi/2 always; and only for |y| < pi/2 does h keep the sign of y - g
         if (abs(y) >= HALF_PI) continue;
         float h0 = entry_h(0.0, n, y), hc = entry_h(a_c, n, y), h1 = entry_h(HALF_PI, n, y);
+        float start = caustic ? seed_caustic(y, a_c, g_c, d2_c, 0.0, 0.0, d_0)
+                              : seed_monotone(y, 0.0, 0.0, d_0, a_c, g_e, -1.0);
+        float pole = caustic ? 1.0 : seed_pole(y, n, d_0);
+        if (pole < 0.1) start = pole;         // where the series holds (to ~1 %)
         if (h0 * hc <= 0.0)
-            entry_push(p, entry_root(0.0, a_c, h0, hc, y, n,
-                                     caustic ? seed_caustic(y, a_c, g_c, d2_c, 0.0, 0.0, d_0)
-                                             : seed_monotone(y, 0.0, 0.0, d_0, a_c, g_e, -1.0),
-                                     p.iterations), s);
+            entry_push(p, entry_root(0.0, a_c, h0, hc, y, n, start, p.iterations), s);
         if (caustic && hc * h1 <= 0.0 && hc != 0.0)
             entry_push(p, entry_root(a_c, HALF_PI, hc, h1, y, n,
                                      seed_caustic(y, a_c, g_c, d2_c, HALF_PI, g_e, -1.0),

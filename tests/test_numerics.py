@@ -10,10 +10,10 @@ from tests.conftest import run_cli
 
 pytestmark = pytest.mark.gl
 
-# float32 limits, stated: relative error of t = sin(beta) away from the special points, at
-# the caustic (a double root: error ~ sqrt(eps)), and at the back pole for n near 2, where
-# g(alpha) ~ (2/n - 1) alpha loses every digit as n -> 2
-T_GENERIC, T_CAUSTIC, T_POLE_N2 = 2e-6, 5e-3, 2e-2
+# float32 limits, stated: relative error of t = sin(beta) away from the special points
+# (the back pole included: the residual has no cancellation there, even at n = 2, where
+# g(alpha) ~ -alpha^3 / 8), and at the caustic (a double root: error ~ sqrt(eps))
+T_GENERIC, T_CAUSTIC = 2e-6, 5e-3
 BAND = 3e-5           # path counts may differ only this close (relative) to caustic/grazing
 
 
@@ -41,8 +41,8 @@ def test_hard_case_grid(table, n):
     assert rows["generic"]["iter_p99"] <= 20
     assert rows["terminator"]["count_mismatch"] == 0
     pole = rows["back pole"]
-    near2 = abs(n - 2) < 0.02
-    assert pole["worst_rel_t"] <= (T_POLE_N2 if near2 else T_GENERIC)
+    assert pole["worst_rel_t"] <= T_GENERIC
+    assert pole["iter_max"] <= 12
     if abs(n - math.sqrt(2)) > 1e-3:          # at sqrt(2) the grazing root sits on the pole
         assert pole["count_mismatch"] == 0
     for region in ("caustic", "grazing entry"):
@@ -109,8 +109,7 @@ def test_property_matches_float64(ev, n, psi):
         return
     assert out["count"][0] == cnt[0]
     ref_t = np.sin(a[0, : cnt[0]]) / n32
-    tol = T_POLE_N2 if abs(n32 - 2) < 0.02 else 1e-4
-    assert np.allclose(t[: cnt[0]], ref_t, rtol=tol, atol=1e-7)
+    assert np.allclose(t[: cnt[0]], ref_t, rtol=1e-4, atol=1e-30)
 
 
 def test_lod_alpha0_is_well_conditioned(ev):

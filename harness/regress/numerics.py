@@ -30,6 +30,16 @@ def caustic_alpha(n):
     return math.acos(math.sqrt((n * n - 1) / 3)) if n < 2 else math.pi / 2
 
 
+def _g_minus(a, n, y):
+    """The sign of g(a) - y without cancellation: g(a) = y <=> n sin(B) = sin(a), B = (a + y)/2,
+    and n sin B - sin a = (n - 2) sin B + 4 cos((2a + y)/4) sin(y/4) + 4 sin(a/2) sin^2(a/4),
+    of the opposite sign for |y| < pi/2 (the difference itself lost every digit at n = 2 for
+    a root below a ~ 3e-8)."""
+    h = ((n - 2) * np.sin(0.5 * (a + y)) + 4 * np.cos(0.25 * (2 * a + y)) * np.sin(0.25 * y)
+         + 4 * np.sin(0.5 * a) * np.sin(0.25 * a) ** 2)
+    return -h
+
+
 def ref_entry(n, psi, iters=200):
     """All real paths for one n and psi (M,): alpha (M,3) NaN-padded ascending, side (M,3),
     count (M,). Bisection on each monotone piece of g, float64."""
@@ -49,7 +59,7 @@ def ref_entry(n, psi, iters=200):
             inc = ghi > glo
             for _ in range(iters):
                 mid = 0.5 * (lo + hi)
-                below = (g(mid, n) < y) == inc
+                below = (_g_minus(mid, n, y) < 0) == inc
                 lo, hi = np.where(below, mid, lo), np.where(below, hi, mid)
             roots.append(np.where(ok, 0.5 * (lo + hi), np.nan))
             sides.append(np.where(ok, s, np.nan))
