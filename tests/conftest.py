@@ -10,10 +10,10 @@ NEEDS = {"gl": "gl-tess", "mitsuba": "mitsuba", "vtk": "vtk-sphere"}
 SMALL_SUN_TABLE = ("--gt-set", "sun_rays=65536")
 
 
-# The files that take longest (worker-seconds on 2 cores, about 90-275 s each here; the next
-# are under 60 s), longest first: ./dropbench test hands files to its workers in collection
-# order (--no-loadscope-reorder), and one of them started last kept one worker busy for
-# 80 s while the other idled.
+# The files that take longest (40-275 worker-seconds each on 2 cores here; the others under
+# 30 s), longest first: ./dropbench test hands files to its workers in collection order
+# (--no-loadscope-reorder); by test count, the long ones that came last kept one worker busy
+# for 60-80 s while the other idled.
 LONGEST_FIRST = ("test_sun_nee.py", "test_results_integrity.py", "test_accuracy.py",
                  "test_converge.py", "test_driver.py", "test_report_browser.py",
                  "test_bench_workflow.py", "test_shading_lod.py", "test_scene_fidelity.py",
